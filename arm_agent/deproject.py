@@ -1,0 +1,104 @@
+"""From a Grasp on an image to a point and a yaw in the world.
+
+Frames: ``Grasp.p_camera`` is OpenCV (x right, y down, z forward);
+``FrameRef.T_world_camera`` is the MuJoCo camera (looks along −z, +x right,
++y up), so an OpenCV point (x, y, z) is (x, −y, −z) in the camera body.
+The grasp angle is the principal axis of the region in the image (x right,
+y down); the fingers close across it, so the closing yaw is the axis'
+world yaw + π/2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.messages import FrameRef, Grasp
+
+# p_world and p_camera of one grasp may disagree by rounding and by depth
+# refinement done on a neighbouring pixel; more than this means the reasoner
+# and the frame describe different points.
+CONSISTENCY_TOL_M = 0.02
+_AXIS_PROBE_PX = 20.0  # pixels along the axis used to carry it into the world
+
+
+@dataclass(frozen=True, kw_only=True)
+class GraspPoint:
+    p_world: np.ndarray  # (3,) m
+    yaw: float  # rad: world yaw of the fingers' closing direction
+    axis_yaw: float  # rad: world yaw of the region's principal axis
+    source: str  # "p_world", "p_camera" or "pixel"
+
+
+class DeprojectionError(ValueError):
+    """The grasp's depth or points are invalid or inconsistent with its frame."""
+
+
+def rotation_from_quat(q_wxyz: tuple[float, float, float, float]) -> np.ndarray:
+    w, x, y, z = np.asarray(q_wxyz, dtype=float) / np.linalg.norm(q_wxyz)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def camera_to_world(frame: FrameRef, p_camera_cv: np.ndarray) -> np.ndarray:
+    """An OpenCV camera point (m) to the world."""
+    x, y, z = np.asarray(p_camera_cv, dtype=float)
+    R = rotation_from_quat(frame.T_world_camera.q_wxyz)
+    return R @ np.array([x, -y, -z]) + np.asarray(frame.T_world_camera.p, dtype=float)
+
+
+def pixel_to_camera(frame: FrameRef, u: float, v: float, depth_m: float) -> np.ndarray:
+    """Pixel (u, v) at z-depth ``depth_m`` to an OpenCV camera point."""
+    k = frame.intrinsics
+    return np.array([(u - k.cx) / k.fx * depth_m, (v - k.cy) / k.fy * depth_m, depth_m])
+
+
+def deproject(grasp: Grasp) -> GraspPoint:
+    """The grasp point and closing yaw in the world; raises DeprojectionError.
+
+    Uses ``p_world`` when the reasoner filled it, after checking it against
+    ``p_camera`` and the frame pose; else ``p_camera``; else the refined pixel
+    at ``depth_m``.
+    """
+    depth = float(grasp.depth_m)
+    if not np.isfinite(depth) or depth <= 0.0:
+        raise DeprojectionError(f"invalid depth {grasp.depth_m!r} m: expected a positive refined depth")
+    frame = grasp.frame
+    pixel = grasp.refined_pixel if any(grasp.refined_pixel) else grasp.pixel
+    from_pixel = camera_to_world(frame, pixel_to_camera(frame, *pixel, depth))
+    p_cam = np.asarray(grasp.p_camera, dtype=float)
+    from_camera = camera_to_world(frame, p_cam) if np.any(p_cam) else None
+    p_world = np.asarray(grasp.p_world, dtype=float)
+    if not (np.all(np.isfinite(p_world)) and np.all(np.isfinite(p_cam))):
+        raise DeprojectionError("non-finite grasp point")
+    if np.any(p_world):
+        reference = from_camera if from_camera is not None else from_pixel
+        gap = float(np.linalg.norm(p_world - reference))
+        if gap > CONSISTENCY_TOL_M:
+            raise DeprojectionError(
+                f"p_world {np.round(p_world, 3).tolist()} is {gap * 100:.1f} cm from the point the frame gives "
+                f"{np.round(reference, 3).tolist()}: the grasp does not match its frame"
+            )
+        point, source = p_world, "p_world"
+    elif from_camera is not None:
+        point, source = from_camera, "p_camera"
+    else:
+        point, source = from_pixel, "pixel"
+    axis_yaw = _axis_yaw(frame, pixel, depth, grasp.angle_rad)
+    yaw = float(np.arctan2(np.sin(axis_yaw + np.pi / 2), np.cos(axis_yaw + np.pi / 2)))
+    return GraspPoint(p_world=point, yaw=yaw, axis_yaw=axis_yaw, source=source)
+
+
+def _axis_yaw(frame: FrameRef, pixel: tuple[float, float], depth: float, angle: float) -> float:
+    # Carry the image axis into the world by deprojecting two pixels along it
+    # at the grasp depth: right for tilted cameras and off-centre pixels alike.
+    u, v = pixel
+    du, dv = np.cos(angle) * _AXIS_PROBE_PX, np.sin(angle) * _AXIS_PROBE_PX
+    a = camera_to_world(frame, pixel_to_camera(frame, u - du, v - dv, depth))
+    b = camera_to_world(frame, pixel_to_camera(frame, u + du, v + dv, depth))
+    d = b - a
+    return float(np.arctan2(d[1], d[0]))

@@ -1,0 +1,112 @@
+"""The checks a grasp passes before the arm moves; a failed one refuses it.
+
+A refused grasp is never executed: :func:`vet` raises :class:`GraspRefused`
+naming the check and why, and the agent reports it in a ``PickResult``
+(status ``refused``). The checks, in order:
+
+    request     the grasp answers the request the arm is waiting for
+    status      the reasoner produced a grasp (status "ok")
+    deadline    it arrived before the request's deadline
+    stale       its frame was taken after the arm settled (stamp >= not_before)
+    depth       the depth is a positive number and the points agree with the frame
+    workspace   the point is over the table, above it and within reach
+
+IK and joint limits are checked while planning (:mod:`arm_agent.pick`),
+which raises the same exception with the checks ``ik`` and ``limits``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from arm_agent.deproject import DeprojectionError, GraspPoint, deproject
+from shared.errors import ConfigError, OracleGraspError
+from shared.messages import Grasp
+
+CHECKS = ("request", "status", "deadline", "stale", "depth", "workspace", "ik", "limits")
+
+
+class GraspRefused(OracleGraspError):
+    """A grasp failed a safety check; ``check`` is one of :data:`CHECKS`."""
+
+    def __init__(self, check: str, detail: str) -> None:
+        if check not in CHECKS:
+            raise ValueError(f"unknown check {check!r}; expected one of {list(CHECKS)}")
+        self.check = check
+        self.detail = detail
+        super().__init__(f"{check}: {detail}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Workspace:
+    """Where the TCP may grasp, in the world frame (m).
+
+    ``x_range``/``y_range`` bound the table top; ``table_z`` is its surface;
+    ``z_max`` caps how high a grasp point may be; ``reach_m`` is the largest
+    distance from the shoulder (``shoulder``) at which a top-down grasp is
+    still solvable for a Panda (~0.79 m, FIELD-NOTES) less a margin.
+    """
+
+    x_range: tuple[float, float] = (0.2, 0.8)
+    y_range: tuple[float, float] = (-0.4, 0.4)
+    table_z: float = 0.0
+    z_max: float = 0.5
+    shoulder: tuple[float, float, float] = (0.0, 0.0, 0.333)
+    reach_m: float = 0.76
+
+    def __post_init__(self) -> None:
+        if not (self.x_range[0] < self.x_range[1] and self.y_range[0] < self.y_range[1]):
+            raise ConfigError(f"Workspace: ranges must be (low, high), got x {self.x_range}, y {self.y_range}")
+        if self.z_max <= self.table_z:
+            raise ConfigError(f"Workspace: z_max {self.z_max} must be above table_z {self.table_z}")
+
+    def violation(self, p_world: np.ndarray) -> str:
+        """'' when ``p_world`` may be grasped; else why not."""
+        x, y, z = (float(v) for v in p_world)
+        if z < self.table_z:
+            return f"the point is {1000 * (self.table_z - z):.0f} mm under the table (z {z:.3f} < {self.table_z:.3f} m)"
+        if z > self.z_max:
+            return f"the point is above the workspace (z {z:.3f} > {self.z_max:.3f} m)"
+        if not (self.x_range[0] <= x <= self.x_range[1] and self.y_range[0] <= y <= self.y_range[1]):
+            return (f"the point ({x:.3f}, {y:.3f}) m is outside the workspace x {list(self.x_range)}, "
+                    f"y {list(self.y_range)}")
+        reach = float(np.linalg.norm(np.asarray(p_world, dtype=float) - np.asarray(self.shoulder)))
+        if reach > self.reach_m:
+            return f"the point is {reach:.3f} m from the shoulder, beyond the reach of {self.reach_m:.2f} m"
+        return ""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Expectation:
+    """What the arm is waiting for: which request, frames from when, until when."""
+
+    request_id: str
+    not_before_ns: int
+    deadline_wall_ns: int = 0  # 0 = none
+
+
+def vet(grasp: Grasp, *, expect: Expectation, workspace: Workspace, arrived_wall_ns: int) -> GraspPoint:
+    """The grasp's world point and yaw if every check passes; raises GraspRefused."""
+    if grasp.request_id != expect.request_id:
+        raise GraspRefused("request", f"the grasp answers request {grasp.request_id!r}, "
+                                      f"the arm is waiting for {expect.request_id!r}")
+    if grasp.status != "ok":
+        raise GraspRefused("status", f"the reasoner found no grasp: {grasp.error or 'no reason given'}")
+    if expect.deadline_wall_ns and arrived_wall_ns > expect.deadline_wall_ns:
+        late_s = (arrived_wall_ns - expect.deadline_wall_ns) / 1e9
+        raise GraspRefused("deadline", f"the grasp arrived {late_s:.3f} s after the request's deadline")
+    stamp = grasp.frame.header.stamp_ns
+    if stamp < expect.not_before_ns:
+        early_s = (expect.not_before_ns - stamp) / 1e9
+        raise GraspRefused("stale", f"its frame (stamp {stamp} ns) was taken {early_s:.3f} s before the arm "
+                                    f"settled at the observe pose (not_before {expect.not_before_ns} ns)")
+    try:
+        point = deproject(grasp)
+    except DeprojectionError as exc:
+        raise GraspRefused("depth", str(exc)) from exc
+    bad = workspace.violation(point.p_world)
+    if bad:
+        raise GraspRefused("workspace", bad)
+    return point

@@ -1,0 +1,78 @@
+"""The method's own settings: what the paper leaves open, and how to run it.
+
+The paper's parameters travel per request in :class:`shared.messages.GraspOptions`
+(K, grids, γ, m, ρ and the switches of the ablations). :class:`MethodConfig`
+holds the rest: values the paper gives none for (α_min, w, r_ee), the way
+the picks of a round are sent to the oracle, and view sizes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from shared.errors import ConfigError
+
+SCHEDULES = ("concurrent", "sequential")
+DEPTH_MODES = ("layered", "literal")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MethodConfig:
+    """Settings of one predictor (not per request).
+
+    alpha_min_deg: orientation refinement runs when the PCA angle α of the
+        centres satisfies |α| > α_min. The paper gives no value; 10° is small
+        enough to catch visibly tilted parts and large enough that noise in
+        the centres of an aligned part does not trigger it.
+    depth_samples: w, the number of depth samples z_j = (j/w)·z_p. The paper
+        gives no value; 10 samples resolve 10 % of the depth, finer than a
+        gripper's clearance at table distances.
+    r_ee_m: clearance radius of the end-effector (m). The paper gives none;
+        0.04 m is half the Franka hand's 0.08 m opening.
+    depth_mode: ``layered`` keeps in each circle S_j only depths of its own
+        layer (z_{j-1}, z_j] (the samples then trace the gripper's clearance
+        cylinder along the ray, as the paper's figure draws them); ``literal``
+        takes the plain minimum of every circle as the text says, which,
+        because the circles are nested, is the minimum of the largest one.
+    depth_tie_m: depths within this of the minimum are one surface (16-bit
+        PNG depth is quantised to 1 mm); among them the pixel nearest the
+        grasp pixel wins, so a flat top does not send the grasp to its corner.
+    hole_search_px: when the depth at the grasp pixel is a hole (0 or NaN),
+        z_p is the median of the valid depths within this radius.
+    schedule: ``concurrent`` sends the picks of a round together (they are
+        independent given the scene context); ``sequential`` keeps the
+        paper's one-by-one order. Same answers give the same grasp.
+    max_in_flight: most GRP requests outstanding at once (concurrent schedule).
+    seed: seeds the grid schedule (the same seed gives the same grids).
+    max_zoom: largest magnification of a cropped view.
+    min_crop_px: smallest side of a crop, in original pixels.
+    """
+
+    alpha_min_deg: float = 10.0
+    depth_samples: int = 10
+    r_ee_m: float = 0.04
+    depth_mode: str = "layered"
+    depth_tie_m: float = 0.002
+    hole_search_px: int = 12
+    schedule: str = "concurrent"
+    max_in_flight: int = 4
+    seed: int = 0
+    max_zoom: float = 4.0
+    min_crop_px: float = 24.0
+
+    def __post_init__(self) -> None:
+        _check(0.0 <= self.alpha_min_deg < 90.0, "alpha_min_deg", "degrees in [0, 90)", self.alpha_min_deg)
+        _check(1 <= self.depth_samples <= 1000, "depth_samples", "w in 1..1000", self.depth_samples)
+        _check(0.0 < self.r_ee_m <= 0.5, "r_ee_m", "a clearance radius in (0, 0.5] m", self.r_ee_m)
+        _check(self.depth_mode in DEPTH_MODES, "depth_mode", f"one of {list(DEPTH_MODES)}", self.depth_mode)
+        _check(0.0 <= self.depth_tie_m <= 0.1, "depth_tie_m", "metres in [0, 0.1]", self.depth_tie_m)
+        _check(0 <= self.hole_search_px <= 200, "hole_search_px", "pixels in 0..200", self.hole_search_px)
+        _check(self.schedule in SCHEDULES, "schedule", f"one of {list(SCHEDULES)}", self.schedule)
+        _check(1 <= self.max_in_flight <= 64, "max_in_flight", "1..64 requests", self.max_in_flight)
+        _check(1.0 <= self.max_zoom <= 16.0, "max_zoom", "a magnification in [1, 16]", self.max_zoom)
+        _check(4.0 <= self.min_crop_px <= 4096.0, "min_crop_px", "pixels in [4, 4096]", self.min_crop_px)
+
+
+def _check(ok: bool, name: str, expected: str, got: object) -> None:
+    if not ok:
+        raise ConfigError(f"MethodConfig.{name}: expected {expected}, got {got!r}")

@@ -1,0 +1,88 @@
+"""The oracle seam: what ORACLE-Grasp asks of an LMM (or of an embedded stand-in).
+
+An oracle answers two questions:
+- Scene Context Prompt (SCP): describe the principal object, from the full image;
+- Grasp Region Prompt (GRP): pick one cell of a gridded view.
+
+Oracles must be thread-safe: the picks of one round are sent concurrently.
+
+    OracleError            an oracle could not answer at all (server unreachable, bad config)
+     └── OracleUnavailable the server is down or times out after every retry
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from shared.annotations import PixelAnnotation, SceneHint  # noqa: F401  (part of the oracle seam)
+from shared.errors import OracleGraspError
+
+
+class OracleError(OracleGraspError):
+    """An oracle could not answer (after its own retries)."""
+
+
+class OracleUnavailable(OracleError):
+    """The oracle's server is unreachable or timed out after every retry."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class GridView:
+    """One gridded view sent with a GRP.
+
+    ``image`` is what an LMM sees (labelled grid drawn on it); ``raw`` the same
+    view without the grid; ``depth`` the view's depth (m, 0/NaN = hole) or None.
+    ``cells_px`` (cols*rows, 4, 2) are every cell's corners in ORIGINAL image
+    pixels (u, v), row-major numbering: cell = row * cols + col, 0 at top-left.
+    ``view_from_original`` (2, 3) maps original pixels into this view.
+    """
+
+    image: np.ndarray  # (h, w, 3) uint8 RGB, grid drawn
+    raw: np.ndarray  # (h, w, 3) uint8 RGB
+    depth: np.ndarray | None
+    cols: int
+    rows: int
+    cells_px: np.ndarray
+    view_from_original: np.ndarray
+    round: str = "initial"
+    hint: SceneHint | None = None
+
+    @property
+    def n_cells(self) -> int:
+        return self.cols * self.rows
+
+
+@dataclass(frozen=True, kw_only=True)
+class CellAnswer:
+    """A GRP answer. ``cell`` is None when no valid cell could be read from the
+    replies (the pick is then skipped and recorded, with ``error`` saying why)."""
+
+    cell: int | None
+    explanation: str = ""
+    raw_reply: str = ""
+    attempts: int = 1
+    error: str = ""
+    wait_s: float = 0.0  # time spent waiting on the oracle (network, model)
+
+
+@runtime_checkable
+class Oracle(Protocol):
+    """Name and model say how a grasp was made (they go into every Grasp)."""
+
+    name: str
+    model: str
+
+    def describe(self, image: np.ndarray, *, prompt: str, hint: SceneHint | None = None) -> str:
+        """SCP: one sentence about the principal object of ``image`` (RGB uint8)."""
+        ...
+
+    def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
+        """GRP: the best grasp cell of ``view`` (0 .. view.n_cells-1)."""
+        ...
+
+    def close(self) -> None:
+        """Release connections."""
+        ...

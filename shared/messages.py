@@ -1,0 +1,357 @@
+"""Every payload on the bus, as frozen dataclasses (the wire contract).
+
+Units and frames are in the names: times ``*_ns`` (int), durations ``*_s``,
+lengths metres, angles radians unless ``_deg``; poses ``T_a_b`` map points in
+frame b to frame a, stored as position + unit quaternion (w, x, y, z).
+Pixels are (u, v) = (column, row), origin top-left.
+
+Every message starts with a :class:`Header`. Encode/decode with
+:func:`shared.codec.encode` / :func:`shared.codec.decode`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shared.codec import message
+
+Vec3 = tuple[float, float, float]
+
+# Image encodings: raw ones carry exactly width*height*channels*itemsize bytes.
+RAW_IMAGE_BYTES_PER_PIXEL = {"rgb8": 3, "bgr8": 3, "mono8": 1, "depth_f32_m": 4, "depth_u16_mm": 2}
+COMPRESSED_IMAGE_ENCODINGS = ("jpeg", "png", "png_depth_u16_mm")
+IMAGE_ENCODINGS = tuple(RAW_IMAGE_BYTES_PER_PIXEL) + COMPRESSED_IMAGE_ENCODINGS
+MAX_IMAGE_SIDE = 8192
+
+ARM_MODES = ("idle", "moving", "picking", "stopped", "error")
+ARM_COMMANDS = ("home", "reset", "pick", "auto", "stop")
+PICK_STATUSES = ("succeeded", "failed", "refused", "timeout", "stopped", "error")
+GRASP_STATUSES = ("ok", "failed")
+
+
+def _require(ok: bool, field_name: str, expected: str) -> None:
+    # Raised as ValueError("field: expected"); the codec turns it into a SchemaError.
+    if not ok:
+        raise ValueError(f"{field_name}: {expected}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Header:
+    """``seq`` counts messages per publisher; ``stamp_ns`` is the time of the
+    world described (sim time for MuJoCo, capture time otherwise); ``wall_ns``
+    is when the message was made (Unix epoch), for latency figures."""
+
+    seq: int = 0
+    stamp_ns: int = 0
+    wall_ns: int = 0
+
+    @classmethod
+    def now(cls, *, seq: int = 0, stamp_ns: int | None = None) -> "Header":
+        """A header made now; ``stamp_ns`` defaults to the wall clock (capture time)."""
+        wall = time.time_ns()
+        return cls(seq=seq, stamp_ns=wall if stamp_ns is None else stamp_ns, wall_ns=wall)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Pose:
+    """A rigid transform: position (m) and unit quaternion (w, x, y, z)."""
+
+    p: Vec3 = (0.0, 0.0, 0.0)
+    q_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _require(all(np.isfinite(self.p)), "p", "finite numbers")
+        norm = float(np.linalg.norm(self.q_wxyz))
+        _require(abs(norm - 1.0) < 1e-3, "q_wxyz", f"a unit quaternion (norm {norm:.4f})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def __post_init__(self) -> None:
+        _require(self.fx > 0 and self.fy > 0, "fx", "positive focal lengths fx, fy")
+        _require(all(np.isfinite((self.cx, self.cy))), "cx", "finite principal point")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Image:
+    """An image with its own encoding: raw (``rgb8``, ``depth_f32_m``,
+    ``depth_u16_mm``, ...) or compressed (``jpeg``, ``png``,
+    ``png_depth_u16_mm`` = 16-bit PNG in millimetres)."""
+
+    encoding: str
+    width: int
+    height: int
+    data: bytes
+
+    def __post_init__(self) -> None:
+        _require(self.encoding in IMAGE_ENCODINGS, "encoding", f"one of {list(IMAGE_ENCODINGS)}")
+        _require(0 < self.width <= MAX_IMAGE_SIDE, "width", f"1..{MAX_IMAGE_SIDE} pixels (got {self.width})")
+        _require(0 < self.height <= MAX_IMAGE_SIDE, "height", f"1..{MAX_IMAGE_SIDE} pixels (got {self.height})")
+        bpp = RAW_IMAGE_BYTES_PER_PIXEL.get(self.encoding)
+        if bpp is not None:
+            want = self.width * self.height * bpp
+            _require(len(self.data) == want, "data", f"{want} bytes for {self.encoding} {self.width}x{self.height} (got {len(self.data)})")
+        else:
+            _require(len(self.data) > 0, "data", "non-empty compressed bytes")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GraspOptions:
+    """Method options a request may carry, so ablations need no restart.
+    Defaults are the paper's (K=6, γ=0.4, m=3, ρ=0.3)."""
+
+    iterations: int = 6  # K
+    grids: list[tuple[int, int]] = field(default_factory=list)  # (columns, rows); empty = the default schedule
+    iou_threshold: float = 0.4  # γ
+    early_stop_window: int = 3  # m
+    early_stop_rho: float = 0.3  # ρ
+    early_stop: bool = True
+    orientation_refinement: bool = True
+    depth_refinement: bool = True
+    brief_explanation: bool = True
+    scene_context: bool = True
+
+    def __post_init__(self) -> None:
+        _require(1 <= self.iterations <= 49, "iterations", "K in 1..49")
+        _require(0.0 <= self.iou_threshold <= 1.0, "iou_threshold", "γ in [0, 1]")
+        _require(1 <= self.early_stop_window <= self.iterations, "early_stop_window", "m in 1..K")
+        _require(0.0 < self.early_stop_rho < 1.0, "early_stop_rho", "ρ in (0, 1)")
+        _require(all(3 <= c <= 9 and 3 <= r <= 9 for c, r in self.grids), "grids", "(columns, rows) in 3..9")
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class RgbdFrame:
+    SCHEMA = "oracle.RgbdFrame"
+    VERSION = 1
+
+    header: Header
+    camera: str
+    rgb: Image
+    depth: Image | None = None
+    intrinsics: Intrinsics
+    T_world_camera: Pose = field(default_factory=Pose)  # MuJoCo convention: camera looks along −z, +y up
+    world: str = ""
+
+    def __post_init__(self) -> None:
+        if self.depth is not None:
+            same = (self.depth.width, self.depth.height) == (self.rgb.width, self.rgb.height)
+            _require(same, "depth", f"the RGB size {self.rgb.width}x{self.rgb.height}")
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class GraspRequest:
+    SCHEMA = "oracle.GraspRequest"
+    VERSION = 1
+
+    header: Header
+    request_id: str
+    camera: str
+    not_before_ns: int = 0  # world time: the first frame with stamp >= this is used
+    deadline_wall_ns: int = 0  # 0 = none
+    options: GraspOptions | None = None
+
+    def __post_init__(self) -> None:
+        _require(bool(self.request_id), "request_id", "a non-empty id")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Pick:
+    """One GRP answer: which cell of which grid, mapped back to the original
+    image as a polygon (pixel corners; a rectangle, rotated when the view was)."""
+
+    round: str  # "initial", "crop", "orientation", "full"
+    grid: tuple[int, int]  # (columns, rows)
+    cell: int  # -1 when skipped
+    polygon: list[tuple[float, float]] = field(default_factory=list)
+    explanation: str = ""
+    skipped: bool = False
+    reason: str = ""
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrameRef:
+    """What the arm needs of the frame a grasp was computed on."""
+
+    camera: str
+    header: Header
+    intrinsics: Intrinsics
+    T_world_camera: Pose
+    width: int
+    height: int
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class Grasp:
+    SCHEMA = "oracle.Grasp"
+    VERSION = 1
+
+    header: Header
+    request_id: str = ""  # "" in continuous mode
+    frame: FrameRef
+    status: str = "ok"
+    error: str = ""
+    pixel: tuple[float, float] = (0.0, 0.0)  # (u, v) before depth refinement
+    refined_pixel: tuple[float, float] = (0.0, 0.0)
+    angle_rad: float = 0.0  # principal axis in the image (x right, y down), [−π/2, π/2); fingers close across it
+    depth_m: float = 0.0  # refined depth; 0 = none
+    p_camera: Vec3 = (0.0, 0.0, 0.0)  # OpenCV convention: x right, y down, z forward
+    p_world: Vec3 = (0.0, 0.0, 0.0)
+    picks: list[Pick] = field(default_factory=list)
+    scene_context: str = ""
+    stopped_early: bool = False
+    queries: int = 0
+    skipped_picks: int = 0
+    timings_s: dict[str, float] = field(default_factory=dict)
+    oracle: str = ""
+    model: str = ""
+
+    def __post_init__(self) -> None:
+        _require(self.status in GRASP_STATUSES, "status", f"one of {list(GRASP_STATUSES)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointLimits:
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class ArmState:
+    SCHEMA = "oracle.ArmState"
+    VERSION = 1
+
+    header: Header
+    arm: str
+    q: tuple[float, ...]  # rad, joints 1..7
+    dq: tuple[float, ...] = ()
+    gripper_width_m: float = 0.0
+    T_world_ee: Pose = field(default_factory=Pose)
+    mode: str = "idle"
+
+    def __post_init__(self) -> None:
+        _require(self.mode in ARM_MODES, "mode", f"one of {list(ARM_MODES)}")
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class Trajectory:
+    """A Ruckig plan before it runs, sampled: ``t_s`` (N,), ``q`` (N, 7),
+    ``gripper_width_m`` (N,)."""
+
+    SCHEMA = "oracle.Trajectory"
+    VERSION = 1
+
+    header: Header
+    arm: str
+    request_id: str = ""
+    segments: list[str] = field(default_factory=list)
+    duration_s: float = 0.0
+    t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    q: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    gripper_width_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        _require(self.q.ndim == 2 and self.q.shape[0] == self.t_s.shape[0], "q", "shape (len(t_s), dof)")
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class PickResult:
+    SCHEMA = "oracle.PickResult"
+    VERSION = 1
+
+    header: Header
+    arm: str
+    request_id: str = ""
+    status: str
+    success: bool = False
+    reason: str = ""
+    object_name: str = ""
+    lift_height_m: float = 0.0
+    p_world: Vec3 = (0.0, 0.0, 0.0)
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _require(self.status in PICK_STATUSES, "status", f"one of {list(PICK_STATUSES)}")
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class ArmCommand:
+    SCHEMA = "oracle.ArmCommand"
+    VERSION = 1
+
+    header: Header
+    command: str
+    request_id: str = ""
+    camera: str = "overhead"
+    object_name: str = ""  # reset: a named object; "" = seeded random
+    seed: int = -1  # reset/auto: scene seed; -1 = next
+    count: int = 1  # auto: picks in a row
+    options: GraspOptions | None = None
+
+    def __post_init__(self) -> None:
+        _require(self.command in ARM_COMMANDS, "command", f"one of {list(ARM_COMMANDS)}")
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class SimState:
+    SCHEMA = "oracle.SimState"
+    VERSION = 1
+
+    header: Header  # stamp_ns = sim time
+    world: str
+    model_id: str  # changes with every new scene; a renderer refetches the model
+    qpos: np.ndarray
+    qvel: np.ndarray | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class GraspAnnotation:
+    """A human-like grasp in the object frame: centre (m), closing-free axis
+    (unit vector along the part the hand wraps), opening width (m)."""
+
+    center: Vec3
+    axis: Vec3
+    width_m: float
+    label: str = ""
+
+
+@message
+@dataclass(frozen=True, kw_only=True)
+class SimModel:
+    """The reply of ``oracle/sim/{world}/model``: all a remote renderer needs."""
+
+    SCHEMA = "oracle.SimModel"
+    VERSION = 1
+
+    header: Header
+    world: str
+    model_id: str
+    mjcf: str
+    assets: dict[str, bytes] = field(default_factory=dict)
+    cameras: list[str] = field(default_factory=list)
+    object_name: str = ""
+    object_body: str = ""
+    annotations: list[GraspAnnotation] = field(default_factory=list)
+
+
+def replace(msg, **changes):
+    """``dataclasses.replace`` re-exported: messages are frozen."""
+    return dataclasses.replace(msg, **changes)

@@ -1,0 +1,11 @@
+"""Recording the bus to MCAP and playing it back.
+
+Every sample on ``oracle/**`` goes to one MCAP channel per key (message
+encoding ``msgpack`` for the cell's payloads), with the Zenoh key, the full
+Zenoh encoding and the schema name and version in the channel metadata, so
+that replay puts back exactly what was on the wire.
+
+Modules: :mod:`.writer` (crash-safe file writing), :mod:`.recorder` (Zenoh →
+writer), :mod:`.replay` (file → Zenoh), :mod:`.recover` (truncated files →
+indexed files), :mod:`.info`, :mod:`.export_foxglove`, :mod:`.cli`.
+"""

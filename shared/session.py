@@ -1,0 +1,238 @@
+"""Zenoh sessions for the cell's agents: flags, config, lifecycle.
+
+Every agent takes the same Zenoh flags (``--mode --connect --listen --config
+--prefix``) and runs inside an :class:`AgentRuntime`, which opens the session,
+declares the agent's liveliness token, turns SIGINT/SIGTERM into ``rt.stop``
+and always closes the session on the way out: a zenoh-python process that
+ends with a callback subscriber or queryable still declared hangs at exit
+(FIELD-NOTES, zenoh-python#434).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import socket
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, TypeVar
+
+import zenoh
+
+from shared import codec
+from shared.errors import ConfigError
+from shared.keys import DEFAULT_PREFIX, Keys
+from shared.malformed import MalformedCounter
+
+M = TypeVar("M")
+MODES = ("peer", "client", "router")
+# Reconnect quickly after a router restart: the default backoff caps at 4 s;
+# this resumed within ~0.5 s (FIELD-NOTES). Inserted as one object on purpose.
+CLIENT_ATTEMPT_MS = 1000
+CELL_RETRY = {"period_init_ms": 100, "period_max_ms": 250, "period_increase_factor": 2}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ZenohSettings:
+    """How an agent joins the bus. ``connect``/``listen`` are Zenoh endpoints
+    (``tcp/127.0.0.1:7447``); ``config_file`` is a Zenoh JSON5 config applied
+    first, the flags override it."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config_file: str | None = None
+    prefix: str = DEFAULT_PREFIX
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ConfigError(f"--mode {self.mode!r}: expected one of {list(MODES)}")
+        for ep in (*self.connect, *self.listen):
+            proto, sep, addr = ep.partition("/")
+            if not sep or not proto or not addr:
+                raise ConfigError(f"endpoint {ep!r}: expected PROTO/ADDRESS, e.g. tcp/127.0.0.1:7447")
+        if self.mode == "client" and not self.connect and not self.config_file:
+            raise ConfigError("--mode client needs --connect ENDPOINT (the router), e.g. --connect tcp/127.0.0.1:7447")
+        if self.config_file is not None and not Path(self.config_file).is_file():
+            raise ConfigError(f"--config {self.config_file}: no such file")
+        Keys(self.prefix)  # validates the prefix
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """The shared Zenoh flags of every agent."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", choices=MODES, default="peer", help="Zenoh mode (default: peer; client needs --connect)")
+    g.add_argument("--connect", "-e", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable); turns multicast scouting off")
+    g.add_argument("--listen", "-l", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    g.add_argument("--config", dest="zenoh_config", metavar="FILE.json5",
+                   help="Zenoh config file (JSON5); the flags above override it (see deploy/)")
+    g.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"key expression prefix of the cell (default: {DEFAULT_PREFIX})")
+
+
+def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
+    return ZenohSettings(
+        mode=args.mode,
+        connect=tuple(args.connect),
+        listen=tuple(args.listen),
+        config_file=args.zenoh_config,
+        prefix=args.prefix,
+    )
+
+
+def build_config(settings: ZenohSettings) -> zenoh.Config:
+    """A zenoh.Config from the settings: file first, then the flags."""
+    if settings.config_file:
+        try:
+            conf = zenoh.Config.from_file(settings.config_file)
+        except zenoh.ZError as exc:
+            raise ConfigError(f"--config {settings.config_file}: {exc}") from exc
+    else:
+        conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(settings.mode))
+    if settings.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
+    if settings.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    if settings.connect or settings.listen:
+        # Explicit endpoints mean a planned deployment: multicast scouting would
+        # only add surprise peers (and is blocked on many cell networks anyway).
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/retry", json.dumps(CELL_RETRY))
+    if settings.mode == "client":
+        # Short attempts, retried by open_session, so that a client started
+        # before its router waits for it and still answers Ctrl-C.
+        conf.insert_json5("connect/timeout_ms", str(CLIENT_ATTEMPT_MS))
+    return conf
+
+
+def open_session(settings: ZenohSettings, *, stop: threading.Event | None = None,
+                 log: logging.Logger | None = None) -> zenoh.Session:
+    """Open a session; a client retries until its router answers or ``stop`` is set."""
+    log = log or logging.getLogger("oracle.session")
+    attempt = 0
+    while True:
+        try:
+            return zenoh.open(build_config(settings))
+        except zenoh.ZError as exc:
+            attempt += 1
+            if settings.mode != "client" or stop is None:
+                raise ConfigError(f"cannot open a Zenoh session ({settings.mode}, connect={list(settings.connect)}, "
+                                  f"listen={list(settings.listen)}): {exc}") from exc
+            if attempt == 1:
+                log.warning("waiting for a router at %s (start one with: oracle-grasp router)", ", ".join(settings.connect))
+            if stop.wait(0.1):
+                raise ConfigError(f"stopped while waiting for a router at {', '.join(settings.connect)}") from exc
+
+
+class AgentRuntime:
+    """An agent's session, liveliness token and stop signal, as a context manager.
+
+    Use from the main thread to get SIGINT/SIGTERM handling; from another
+    thread the handlers are left alone and ``stop`` must be set by the caller.
+    """
+
+    def __init__(self, *, role: str, settings: ZenohSettings, ident: str | None = None,
+                 session: zenoh.Session | None = None, handle_signals: bool = True) -> None:
+        self.role = role
+        self.ident = ident or f"{socket.gethostname().split('.')[0]}-{os.getpid()}"
+        self.settings = settings
+        self.keys = Keys(settings.prefix)
+        self.log = logging.getLogger(f"oracle.{role}")
+        self.stop = threading.Event()
+        self.malformed = MalformedCounter(self.log)
+        self._given_session = session
+        self._handle_signals = handle_signals
+        self._declared: list[Any] = []
+        self._old_handlers: dict[int, Any] = {}
+        self.session: zenoh.Session | None = None
+
+    def __enter__(self) -> "AgentRuntime":
+        self._install_signals()
+        try:
+            self.session = self._given_session or open_session(self.settings, stop=self.stop, log=self.log)
+            self._token = self.session.liveliness().declare_token(self.keys.alive(self.role, self.ident))
+        except BaseException:
+            self._close()
+            raise
+        self.log.info("%s %s on the bus (mode %s, zid %s)", self.role, self.ident, self.settings.mode, self.session.zid())
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop.set()
+        self._close()
+
+    # ------------------------------------------------------------------ bus helpers
+
+    def subscribe(self, key: str, cls: type[M], callback: Callable[[str, M], None]) -> Any:
+        """Decode every sample on ``key`` as ``cls`` and hand it to ``callback(key, msg)``.
+
+        Runs on a Zenoh thread: the callback must be quick. Malformed payloads
+        are counted, logged (once per key, rate limited) and dropped.
+        """
+        def on_sample(sample: zenoh.Sample) -> None:
+            skey = str(sample.key_expr)
+            try:
+                msg = codec.decode(sample.payload.to_bytes(), cls)
+            except Exception as exc:  # noqa: BLE001 - any bad payload is dropped, never raised into Zenoh
+                self.malformed.record(skey, exc)
+                return
+            try:
+                callback(skey, msg)
+            except Exception:  # noqa: BLE001 - a bug in a handler must not kill the subscription
+                self.log.exception("handler for %s failed", skey)
+
+        sub = self.session.declare_subscriber(key, on_sample)
+        self._declared.append(sub)
+        return sub
+
+    def declare(self, entity: Any) -> Any:
+        """Track a publisher/queryable/subscriber so it is undeclared before close."""
+        self._declared.append(entity)
+        return entity
+
+    def publisher(self, key: str, *, drop: bool = False, express: bool = False) -> zenoh.Publisher:
+        """A declared publisher; ``drop=True`` for frames (a slow reader never stalls us)."""
+        cc = zenoh.CongestionControl.DROP if drop else zenoh.CongestionControl.BLOCK
+        return self.declare(self.session.declare_publisher(key, congestion_control=cc, express=express))
+
+    def put(self, key: str, msg: Any) -> None:
+        self.session.put(key, codec.encode(msg), encoding=codec.zenoh_encoding(msg))
+
+    def put_bytes(self, key: str, data: bytes, encoding: str) -> None:
+        self.session.put(key, data, encoding=encoding)
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until stop (signal or caller); True when stopped."""
+        return self.stop.wait(timeout_s)
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def _install_signals(self) -> None:
+        if not self._handle_signals or threading.current_thread() is not threading.main_thread():
+            return
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old_handlers[sig] = signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        self.log.info("%s: stopping (%s)", self.role, signal.Signals(signum).name)
+        self.stop.set()
+
+    def _close(self) -> None:
+        for sig, handler in self._old_handlers.items():
+            signal.signal(sig, handler)
+        self._old_handlers.clear()
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()
+            except zenoh.ZError:
+                pass  # already gone with its session
+        self._declared.clear()
+        if self.session is not None and self._given_session is None:
+            self.session.close()
+        self.session = None

@@ -1,0 +1,68 @@
+"""A router process and two client processes on loopback: pub/sub, a
+queryable answered through the router, liveliness seen and lost, and
+malformed samples dropped while good ones keep flowing."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import zenoh
+
+from shared import codec
+from shared.keys import Keys
+from shared.messages import ArmCommand, Grasp, Header, PickResult
+from tests.conftest import REPO, agent_env
+from tests.helpers.inbox import Inbox
+
+KEYS = Keys()
+
+
+def start_peer(endpoint: str, ident: str) -> subprocess.Popen:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tests.helpers.bus_peer", "--mode", "client", "--connect", endpoint, "--ident", ident],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=agent_env(),
+    )
+    assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
+    return proc
+
+
+def test_pubsub_query_liveliness_through_router(zenoh_router, client_session):
+    alive = Inbox(client_session, KEYS.alive("testpeer", "*"), liveliness=True)
+    results = Inbox(client_session, KEYS.arm_result("test"), PickResult)
+    peer = start_peer(zenoh_router.endpoint, "p1")
+    try:
+        key, _, kind = alive.get()
+        assert key == "oracle/alive/testpeer/p1" and kind == zenoh.SampleKind.PUT
+
+        # Random bytes first: the peer counts and drops them, then still answers a good command.
+        client_session.put(KEYS.arm_command("test"), os.urandom(300))
+        client_session.put(KEYS.arm_command("test"), b"\x81\xa6schema\xa9oracle.No")
+        cmd = ArmCommand(header=Header.now(), command="pick", request_id="r-42")
+        # The peer's subscription may still be propagating through the router: repeat until answered.
+        for _ in range(50):
+            client_session.put(KEYS.arm_command("test"), codec.encode(cmd), encoding=codec.zenoh_encoding(cmd))
+            try:
+                _, result, _ = results.get(timeout_s=0.2)
+                break
+            except Exception:
+                continue
+        else:
+            raise AssertionError("peer never answered")
+        assert result.request_id == "r-42"
+        assert result.reason == "malformed so far: 2"
+
+        replies = list(client_session.get("oracle/grasp/**", timeout=5))
+        grasps = [codec.decode(r.ok.payload.to_bytes(), Grasp) for r in replies if r.ok is not None]
+        assert [g.header.seq for g in grasps] == [7]
+        assert grasps[0].pixel == (320.0, 240.0)
+
+        peer.kill()  # no goodbye: the router must notice the dead process
+        key, _, kind = alive.get(timeout_s=15)
+        assert key == "oracle/alive/testpeer/p1" and kind == zenoh.SampleKind.DELETE
+    finally:
+        peer.kill()
+        peer.wait()
+        alive.close()
+        results.close()
