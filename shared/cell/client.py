@@ -1,0 +1,139 @@
+"""Driving a running cell over the bus: scenes, grasp requests, picks.
+
+Everything goes through the wire contract (``ArmCommand``, ``GraspRequest``,
+``Grasp``, ``PickResult``, ``SimState``, ``SimModel``), so the same client
+works against a cell on other machines.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from shared import codec
+from shared.errors import OracleGraspError
+from shared.messages import (
+    ArmCommand, ArmState, Grasp, GraspOptions, GraspRequest, Header, PickResult, SimModel, SimState,
+)
+from shared.session import AgentRuntime
+
+
+class StepTimeout(OracleGraspError):
+    """The cell did not answer a step in time."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scene:
+    """The world after a reset: its model (annotations included) and a state."""
+
+    model: SimModel
+    state: SimState
+
+
+WATCH_PERIOD_S = 0.5
+
+
+class _Mailbox:
+    """Messages of one type, waited on by predicate (no sleeps). While
+    waiting, ``watchdog()`` runs every half second so that a dead agent is
+    reported at once rather than as a timeout."""
+
+    def __init__(self, watchdog: Callable[[], None]) -> None:
+        self._items: list[Any] = []
+        self._cond = threading.Condition()
+        self._watchdog = watchdog
+
+    def put(self, _key: str, msg: Any) -> None:
+        with self._cond:
+            self._items.append(msg)
+            del self._items[:-256]  # bounded: only recent messages matter
+            self._cond.notify_all()
+
+    def wait(self, predicate: Callable[[Any], bool], timeout_s: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while True:
+                for i, msg in enumerate(self._items):
+                    if predicate(msg):
+                        del self._items[: i + 1]
+                        return msg
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise StepTimeout(f"no {what} within {timeout_s:.0f} s")
+                self._cond.wait(min(left, WATCH_PERIOD_S))
+                self._watchdog()
+
+    def latest(self) -> Any | None:
+        with self._cond:
+            return self._items[-1] if self._items else None
+
+
+class CellClient:
+    """Commands the arm, asks the reasoner, and waits for their answers."""
+
+    def __init__(self, rt: AgentRuntime, *, arm: str = "panda", world: str = "cell", camera: str = "overhead",
+                 watchdog: Callable[[], None] = lambda: None) -> None:
+        self.rt, self.arm, self.world, self.camera = rt, arm, world, camera
+        self.results, self.grasps, self.states, self.arm_states = (_Mailbox(watchdog) for _ in range(4))
+        k = rt.keys
+        rt.subscribe(k.arm_result(arm), PickResult, self.results.put)
+        rt.subscribe(k.grasp(camera), Grasp, self.grasps.put)
+        rt.subscribe(k.sim_state(world), SimState, self.states.put)
+        rt.subscribe(k.arm_state(arm), ArmState, self.arm_states.put)
+        self._viz: bytes | None = None
+        rt.declare(rt.session.declare_subscriber(k.viz_grasp(camera), self._on_viz))
+
+    def _on_viz(self, sample: Any) -> None:
+        self._viz = sample.payload.to_bytes()
+
+    def latest_overlay_jpeg(self) -> bytes | None:
+        """The reasoner's latest overlay (JPEG), if one came."""
+        return self._viz
+
+    def command(self, command: str, **fields: Any) -> None:
+        self.rt.put(self.rt.keys.arm_command(self.arm), ArmCommand(header=Header.now(), command=command, **fields))
+
+    def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
+        for reply in self.rt.session.get(self.rt.keys.sim_model(self.world), timeout=timeout_s):
+            if reply.ok is not None:
+                return codec.decode(reply.ok.payload.to_bytes(), SimModel)
+        raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within {timeout_s:.0f} s")
+
+    def reset(self, *, seed: int = -1, object_name: str = "", timeout_s: float = 60.0) -> Scene:
+        """A new scene; returns once the world publishes its new model id."""
+        before = self.states.latest()
+        old_id = before.model_id if before is not None else None
+        self.command("reset", seed=seed, object_name=object_name)
+        state = self.states.wait(lambda s: s.model_id != old_id, timeout_s, "new scene (SimState with a new model id)")
+        model = self.sim_model()
+        while model.model_id != state.model_id:  # the queryable may answer for the previous scene once
+            state = self.states.wait(lambda s: True, timeout_s, "SimState")
+            model = self.sim_model()
+        return Scene(model=model, state=state)
+
+    def pick(self, *, options: GraspOptions | None = None, timeout_s: float = 180.0) -> tuple[PickResult, Grasp | None]:
+        """One pick cycle run by the arm; the result and the grasp it executed (if any)."""
+        request_id = f"pick-{uuid.uuid4().hex[:8]}"
+        self.command("pick", request_id=request_id, camera=self.camera, options=options)
+        result = self.results.wait(lambda r: r.request_id == request_id, timeout_s, f"PickResult for {request_id}")
+        try:
+            grasp = self.grasps.wait(lambda g: g.request_id == request_id, 0.5, "grasp")
+        except StepTimeout:
+            grasp = None  # the request timed out before any grasp came
+        return result, grasp
+
+    def request_grasp(self, *, options: GraspOptions | None = None, timeout_s: float = 120.0) -> Grasp:
+        """Ask the reasoner directly (no motion): a grasp on a frame taken now or later."""
+        state = self.states.latest()
+        not_before = state.header.stamp_ns if state is not None else 0
+        request_id = f"eval-{uuid.uuid4().hex[:8]}"
+        self.rt.put(self.rt.keys.request(self.camera), GraspRequest(
+            header=Header.now(), request_id=request_id, camera=self.camera, not_before_ns=not_before, options=options))
+        return self.grasps.wait(lambda g: g.request_id == request_id, timeout_s, f"Grasp for {request_id}")
+
+    def latest_state(self, *, timeout_s: float = 10.0) -> SimState:
+        return self.states.wait(lambda s: True, timeout_s, "SimState") if self.states.latest() is None else self.states.latest()
+

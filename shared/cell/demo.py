@@ -1,0 +1,211 @@
+"""``oracle-grasp demo``: the whole cell on this machine, N picks, a summary.
+
+Starts a router, the arm (which owns the MuJoCo world), the camera, the
+reasoner and the recorder as separate processes talking over Zenoh on
+loopback, then drives picks over the bus like any operator would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import statistics
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from shared.cell.client import CellClient, StepTimeout
+from shared.cell.launcher import AgentDied, AgentSpec, Cell
+from shared.errors import OracleGraspError
+from shared.logs import setup_logging
+from shared.session import AgentRuntime
+
+ORACLES = ("geometric", "annotation", "openai", "ollama")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CellOptions:
+    """How the demo and eval start the cell."""
+
+    oracle: str = "geometric"
+    base_url: str = ""
+    model: str = ""
+    seed: int = 0
+    realtime: float = 1.0
+    camera_rate_hz: float = 5.0
+    record: Path | None = None
+    log_dir: Path = Path("out/logs")
+
+    def __post_init__(self) -> None:
+        if self.oracle not in ORACLES:
+            raise OracleGraspError(f"--oracle {self.oracle!r}: expected one of {list(ORACLES)}")
+        if self.oracle in ("openai", "ollama") and not self.base_url:
+            raise OracleGraspError(f"--oracle {self.oracle} needs --base-url (e.g. http://gpu-host:8000/v1) and --model")
+
+
+def cell_specs(opts: CellOptions) -> list[AgentSpec]:
+    """The agent processes of a one-machine cell, in start order."""
+    specs = []
+    if opts.record is not None:
+        specs.append(AgentSpec(name="recorder", argv=["record", "-o", str(opts.record)], role="recorder", stop_order=50))
+    specs.append(AgentSpec(name="arm", argv=["arm", "--world", "cell", "--arm", "panda", "--seed", str(opts.seed),
+                                             "--realtime", str(opts.realtime)], role="arm", stop_order=2))
+    specs.append(AgentSpec(name="camera", argv=["camera", "--source", "mujoco", "--world", "cell", "--camera", "overhead",
+                                                "--rate", str(opts.camera_rate_hz)], role="camera", stop_order=0))
+    reasoner = ["reasoner", "--oracle", opts.oracle, "--cameras", "overhead"]
+    if opts.base_url:
+        reasoner += ["--base-url", opts.base_url]
+    if opts.model:
+        reasoner += ["--model", opts.model]
+    specs.append(AgentSpec(name="reasoner", argv=reasoner, role="reasoner", stop_order=1))
+    return specs
+
+
+def add_cell_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--oracle", choices=ORACLES, default="geometric",
+                   help="geometric (embedded, default), annotation (sim ground truth: the method's ceiling), openai/ollama (an LMM server)")
+    p.add_argument("--base-url", default="", help="LMM server for --oracle openai/ollama, e.g. http://gpu-host:8000/v1")
+    p.add_argument("--model", default="", help="model name on the LMM server")
+    p.add_argument("--seed", type=int, default=0, help="first scene seed (default 0)")
+    p.add_argument("--realtime", type=float, default=1.0, help="sim speed: 1 = real time, 0 = as fast as the CPU allows")
+    p.add_argument("--camera-rate", type=float, default=5.0, dest="camera_rate", help="camera frames per second (default 5)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default out/<command>-<time>)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    p.add_argument("-v", "--verbose", action="count", default=0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="oracle-grasp demo", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--picks", type=int, default=3, help="number of picks, each on a new seeded scene")
+    p.add_argument("--record", type=Path, default=None, help="MCAP file to record the bus to (default OUT/cell.mcap)")
+    p.add_argument("--no-record", action="store_true", help="do not record")
+    p.add_argument("--pick-timeout", type=float, default=180.0, help="seconds one pick may take")
+    add_cell_arguments(p)
+    return p
+
+
+@dataclass(frozen=True, kw_only=True)
+class PickLine:
+    index: int
+    object_name: str
+    status: str
+    success: bool
+    reason: str
+    pixel: tuple[float, float] | None
+    angle_deg: float | None
+    plan_s: float | None
+    oracle_s: float | None
+    grasp_s: float | None
+    lift_m: float
+    overlay: str
+
+    def text(self, total: int) -> str:
+        grasp = (f"grasp ({self.pixel[0]:.0f}, {self.pixel[1]:.0f}) {self.angle_deg:+.0f}°"
+                 if self.pixel is not None else "no grasp")
+        times = f"reason {_fmt_s(self.grasp_s)} (LMM {_fmt_s(self.oracle_s)}), plan {_fmt_ms(self.plan_s)}"
+        verdict = "SUCCESS" if self.success else f"{self.status.upper()}: {self.reason}"
+        return f"pick {self.index}/{total}  {self.object_name:<16} {grasp:<26} {times}  lift {self.lift_m * 100:.1f} cm  {verdict}"
+
+
+def _fmt_s(v: float | None) -> str:
+    return "–" if v is None else f"{v:.2f} s"
+
+
+def _fmt_ms(v: float | None) -> str:
+    return "–" if v is None else f"{v * 1000:.1f} ms"
+
+
+def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: float) -> PickLine:
+    scene = client.reset(seed=seed)
+    result, grasp = client.pick(timeout_s=timeout_s)
+    overlay = ""
+    jpeg = client.latest_overlay_jpeg()
+    if grasp is not None and jpeg is not None:
+        path = out / "overlays" / f"pick-{index:02d}-{scene.model.object_name}.jpg"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(jpeg)
+        overlay = str(path)
+    ok = grasp is not None and grasp.status == "ok"
+    return PickLine(
+        index=index, object_name=result.object_name or scene.model.object_name, status=result.status,
+        success=result.success, reason=result.reason,
+        pixel=tuple(grasp.pixel) if ok else None,
+        angle_deg=(grasp.angle_rad * 180 / 3.141592653589793) if ok else None,
+        plan_s=result.timings_s.get("plan"), oracle_s=grasp.timings_s.get("oracle_wait") if grasp else None,
+        grasp_s=grasp.timings_s.get("total") if grasp else None, lift_m=result.lift_height_m, overlay=overlay,
+    )
+
+
+def summarise(lines: list[PickLine], out: Path, record: Path | None, wall_s: float) -> dict:
+    def med(xs):
+        xs = [x for x in xs if x is not None]
+        return statistics.median(xs) if xs else None
+
+    return {
+        "picks": len(lines),
+        "successes": sum(p.success for p in lines),
+        "success_rate": (sum(p.success for p in lines) / len(lines)) if lines else None,
+        "median_reason_s": med([p.grasp_s for p in lines]),
+        "median_lmm_s": med([p.oracle_s for p in lines]),
+        "median_plan_s": med([p.plan_s for p in lines]),
+        "wall_s": wall_s,
+        "out": str(out),
+        "record": str(record) if record else None,
+        "overlays": [p.overlay for p in lines if p.overlay],
+        "results": [asdict(p) for p in lines],
+    }
+
+
+def default_out(command: str) -> Path:
+    return Path("out") / f"{command}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def _raise_interrupt(signum, _frame):
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_logging(args.verbose - 1)  # the agents' own logs go to OUT/logs
+    out = args.out or default_out("demo")
+    record = None if args.no_record else (args.record or out / "cell.mcap")
+    say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else (lambda s: print(s, flush=True))
+    signal.signal(signal.SIGTERM, _raise_interrupt)  # stop the children on SIGTERM as on Ctrl-C
+    try:
+        opts = CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
+                           realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=out / "logs")
+    except OracleGraspError as exc:
+        print(f"oracle-grasp demo: error: {exc}", file=sys.stderr)
+        return 2
+    start = time.monotonic()
+    lines: list[PickLine] = []
+    say(f"starting the cell (router, {'recorder, ' if record else ''}arm, camera, reasoner with the {args.oracle} oracle); logs in {opts.log_dir}")
+    try:
+        with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
+                AgentRuntime(role="demo", settings=cell.settings, handle_signals=False) as rt:
+            client = CellClient(rt, watchdog=cell.check)
+            client.latest_state(timeout_s=60)
+            say(f"cell up in {time.monotonic() - start:.1f} s; {args.picks} picks")
+            for i in range(1, args.picks + 1):
+                lines.append(run_pick(client, i, args.seed + i - 1, out, args.pick_timeout))
+                say(lines[-1].text(args.picks))
+    except KeyboardInterrupt:
+        say("interrupted: the cell is stopped")
+        return 130
+    except (AgentDied, StepTimeout, OracleGraspError) as exc:
+        say(f"oracle-grasp demo: the cell failed: {exc}")
+        return 1
+    summary = summarise(lines, out, record, time.monotonic() - start)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        rate = summary["success_rate"]
+        say(f"\n{summary['successes']}/{summary['picks']} picks succeeded ({rate * 100:.0f} %); median reasoning "
+            f"{_fmt_s(summary['median_reason_s'])}, planning {_fmt_ms(summary['median_plan_s'])}; {summary['wall_s']:.0f} s in all")
+        say(f"recording: {record}" if record else "recording: off")
+        say(f"overlays and summary: {out}")
+    return 0
