@@ -350,6 +350,7 @@ class SimModel:
     object_name: str = ""
     object_body: str = ""
     annotations: list[GraspAnnotation] = field(default_factory=list)
+    library: list[str] = field(default_factory=list)  # every object a reset can name
 
 
 def replace(msg, **changes):

@@ -1,0 +1,176 @@
+"""``oracle-grasp eval``: the paper's tables on the simulated object library.
+
+For every object and trial: a seeded scene, then (with ``--ablation``) one
+grasp request per method variant on that same scene — no motion, so they all
+see the same frame — and finally a real pick with the full method, whose
+grasp is the "full" row and whose result is the success rate. Errors are
+measured against the scene's ground-truth grasp annotations, the stand-in
+for the paper's human annotators.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+
+from shared.annotations import SceneHint, project_annotations
+from shared.cell import report
+from shared.cell.client import CellClient, StepTimeout
+from shared.cell.demo import CellOptions, add_cell_arguments, cell_specs, default_out, _raise_interrupt
+from shared.cell.launcher import AgentDied, Cell
+from shared.cell.metrics import axis_error_deg, closest
+from shared.cell.progress import Progress
+from shared.errors import OracleGraspError
+from shared.logs import setup_logging
+from shared.messages import Grasp, GraspOptions, SimModel, SimState
+from shared.session import AgentRuntime
+
+# The paper's ablations (Table 2: w/o GR, w/o OR, w/o BE; Table 1: w/o SCP).
+ABLATIONS: dict[str, GraspOptions] = {
+    "no_gr": GraspOptions(depth_refinement=False),
+    "no_or": GraspOptions(orientation_refinement=False),
+    "no_be": GraspOptions(brief_explanation=False),
+    "no_scp": GraspOptions(scene_context=False),
+}
+K_SWEEP = (3, 4, 5, 6)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Trial:
+    """One grasp of one variant on one scene, scored against the annotations."""
+
+    object_name: str
+    trial: int
+    seed: int
+    variant: str
+    status: str
+    error: str = ""
+    pos_err_mm: float | None = None  # 3D, camera frame, to the closest annotation centre
+    nrmse_x100: float | None = None  # image: pixel distance / bounding-circle diameter ×10²
+    ori_err_deg: float | None = None
+    stopped_early: bool = False
+    queries: int = 0
+    runtime_s: float | None = None
+    success: bool | None = None  # the pick (full variant only)
+    lift_m: float | None = None
+
+
+def score(grasp: Grasp, hint: SceneHint, **ident) -> Trial:
+    if grasp.status != "ok" or not hint.annotations:
+        return Trial(status=grasp.status, error=grasp.error or "no annotations in view", **ident)
+    anns = hint.annotations
+    i_px, d_px = closest(grasp.pixel, [(a.u, a.v) for a in anns])
+    intr = grasp.frame.intrinsics
+    ann_cam = [((a.u - intr.cx) * a.depth_m / intr.fx, (a.v - intr.cy) * a.depth_m / intr.fy, a.depth_m) for a in anns]
+    pos_mm = closest(grasp.p_camera, ann_cam)[1] * 1000 if grasp.depth_m > 0 else None
+    return Trial(
+        status="ok", pos_err_mm=pos_mm, nrmse_x100=100 * d_px / hint.object_diameter_px if hint.object_diameter_px else None,
+        ori_err_deg=axis_error_deg(grasp.angle_rad, anns[i_px].angle_rad), stopped_early=grasp.stopped_early,
+        queries=grasp.queries, runtime_s=grasp.timings_s.get("total"), **ident,
+    )
+
+
+def variants(ablation: bool, k_sweep: bool) -> dict[str, GraspOptions]:
+    out = dict(ABLATIONS) if ablation else {}
+    if k_sweep:
+        out.update({f"K={k}": GraspOptions(iterations=k, early_stop=False) for k in K_SWEEP})
+    return out
+
+
+def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
+              sheet: dict[str, bytes]) -> list[Trial]:
+    scene = client.reset(object_name=obj, seed=seed)
+    ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
+    rows = []
+    for name, options in opts.items():
+        state = client.latest_state()
+        grasp = client.request_grasp(options=options)
+        rows.append(score(grasp, _hint(scene.model, state, grasp), variant=name, **ident))
+        progress.step(f"{obj} #{trial} {name}")
+    state = client.latest_state()
+    result, grasp = client.pick()
+    if grasp is not None:
+        row = score(grasp, _hint(scene.model, state, grasp), variant="full", **ident)
+    else:
+        row = Trial(status=result.status, error=result.reason, variant="full", **ident)
+    rows.append(Trial(**{**asdict(row), "success": result.success, "lift_m": result.lift_height_m}))
+    jpeg = client.latest_overlay_jpeg()
+    if jpeg is not None and grasp is not None and trial == 0:
+        sheet[obj] = report.annotate_overlay(jpeg, _hint(scene.model, state, grasp))
+    progress.step(f"{obj} #{trial} pick: {'success' if result.success else result.status}")
+    return rows
+
+
+def _hint(model: SimModel, state: SimState, grasp: Grasp) -> SceneHint:
+    return project_annotations(model, state.qpos, grasp.frame)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="oracle-grasp eval", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--objects", default="all", help="'all' or a comma list of library objects (e.g. mug,hammer)")
+    p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object")
+    p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
+    p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
+    add_cell_arguments(p)
+    p.set_defaults(realtime=0.0)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_logging(args.verbose - 1)
+    out = args.out or default_out("eval")
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        opts = CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
+                           realtime=args.realtime, camera_rate_hz=args.camera_rate, log_dir=out / "logs")
+    except OracleGraspError as exc:
+        print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
+        return 2
+    extra = variants(args.ablation, args.k_sweep)
+    rows: list[Trial] = []
+    sheet: dict[str, bytes] = {}
+    start = time.monotonic()
+    try:
+        with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
+                AgentRuntime(role="eval", settings=cell.settings, handle_signals=False) as rt:
+            client = CellClient(rt, watchdog=cell.check)
+            client.latest_state(timeout_s=60)
+            objects = _objects(args.objects, client.sim_model().library)
+            progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
+            for obj in objects:
+                for t in range(args.trials):
+                    rows += run_scene(client, obj, t, args.seed + t, extra, progress, sheet)
+    except KeyboardInterrupt:
+        print("interrupted: the cell is stopped; partial results not written", file=sys.stderr)
+        return 130
+    except (AgentDied, StepTimeout, OracleGraspError) as exc:
+        print(f"oracle-grasp eval: the cell failed: {exc}", file=sys.stderr)
+        return 1
+    results = report.tables(rows, oracle=args.oracle, wall_s=time.monotonic() - start)
+    paths = report.write(out, rows, results, sheet)
+    if args.json:
+        print(json.dumps(results))
+    else:
+        print(paths["markdown"].read_text())
+        print(f"results: {paths['json']}  {paths['markdown']}  figure sheet: {paths.get('sheet', '(none)')}")
+    return 0
+
+
+def _objects(spec: str, library: list[str]) -> list[str]:
+    if spec == "all":
+        if not library:
+            raise OracleGraspError("the arm did not report its object library; name objects with --objects a,b")
+        return list(library)
+    names = [s.strip() for s in spec.split(",") if s.strip()]
+    unknown = [n for n in names if library and n not in library]
+    if unknown:
+        raise OracleGraspError(f"unknown objects {unknown}; the library has: {', '.join(library)}")
+    return names

@@ -1,0 +1,139 @@
+"""Eval results as the paper lays them out: Table 2 per object, Table 1,
+early stopping and runtime, error/runtime against K; JSON, Markdown and a
+figure sheet (one overlay per object, prediction vs annotations)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from shared.annotations import SceneHint
+from shared.cell.metrics import mae, mean_std, rmse
+
+TABLE2_COLUMNS = [  # (title, variant, metric)
+    ("RMSE w/o GR (mm)", "no_gr", "pos"),
+    ("RMSE w/o OR (mm)", "no_or", "pos"),
+    ("RMSE w/o BE (mm)", "no_be", "pos"),
+    ("RMSE full (mm)", "full", "pos"),
+    ("MAE w/o OR (°)", "no_or", "ori"),
+    ("MAE full (°)", "full", "ori"),
+]
+
+
+def tables(rows: list, *, oracle: str, wall_s: float) -> dict[str, Any]:
+    by = defaultdict(list)
+    for r in rows:
+        by[(r.object_name, r.variant)].append(r)
+    objects = sorted({r.object_name for r in rows})
+    variants = sorted({r.variant for r in rows})
+    per_object = {}
+    for obj in objects:
+        cell = {}
+        for title, variant, metric in TABLE2_COLUMNS:
+            trials = by.get((obj, variant), [])
+            cell[title] = rmse([t.pos_err_mm for t in trials]) if metric == "pos" else mae([t.ori_err_deg for t in trials])
+        picks = by.get((obj, "full"), [])
+        cell["success %"] = 100 * np.mean([bool(t.success) for t in picks]) if picks else math.nan
+        per_object[obj] = cell
+    columns = [c[0] for c in TABLE2_COLUMNS] + ["success %"]
+    totals = {c: asdict(mean_std([per_object[o][c] for o in objects])) for c in columns}
+    table1 = {v: {"NRMSE x1e2": asdict(mean_std([t.nrmse_x100 for r in [by[(o, v)] for o in objects] for t in r])),
+                  "MAE deg": asdict(mean_std([t.ori_err_deg for r in [by[(o, v)] for o in objects] for t in r]))}
+              for v in variants if v in ("full", "no_scp")}
+    full = [r for r in rows if r.variant == "full"]
+    k_rows = {v: {"NRMSE x1e2": asdict(mean_std([t.nrmse_x100 for t in rows if t.variant == v])),
+                  "runtime_s": asdict(mean_std([t.runtime_s for t in rows if t.variant == v]))}
+              for v in variants if v.startswith("K=")}
+    return {
+        "oracle": oracle,
+        "objects": objects,
+        "trials": len(full),
+        "table2": {"columns": columns, "per_object": per_object, "total": totals},
+        "table1": table1,
+        "early_stop_rate": float(np.mean([r.stopped_early for r in full if r.status == "ok"])) if full else math.nan,
+        "runtime_s": asdict(mean_std([r.runtime_s for r in full])),
+        "queries": asdict(mean_std([r.queries for r in full if r.status == "ok"])),
+        "failed_grasps": sum(r.status != "ok" for r in rows),
+        "k_sweep": k_rows,
+        "wall_s": wall_s,
+    }
+
+
+def markdown(res: dict[str, Any]) -> str:
+    t2 = res["table2"]
+    cols = t2["columns"]
+    lines = [f"# ORACLE-Grasp eval ({res['oracle']} oracle, {res['trials']} picks)", "",
+             "## Table 2: grasp accuracy and pick success per object", "",
+             "| Object | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for obj, cell in t2["per_object"].items():
+        lines.append(f"| {obj} | " + " | ".join(_num(cell[c]) for c in cols) + " |")
+    lines.append("| **Total** | " + " | ".join(_ms(t2["total"][c]) for c in cols) + " |")
+    lines += ["", "Columns without data (–) belong to ablations not run (use --ablation).", "",
+              "## Table 1: image metrics (no depth refinement)", "", "| Variant | NRMSE (×10²) | Orientation MAE (°) |",
+              "|---|---|---|"]
+    for v, m in res["table1"].items():
+        lines.append(f"| {v} | {_ms(m['NRMSE x1e2'])} | {_ms(m['MAE deg'])} |")
+    lines += ["", f"Early stopping: {res['early_stop_rate'] * 100:.0f} % of full runs; runtime per grasp "
+              f"{_ms(res['runtime_s'])} s; queries {_ms(res['queries'])}; failed grasps: {res['failed_grasps']}."]
+    if res["k_sweep"]:
+        lines += ["", "## Error and runtime against K (early stopping off)", "", "| K | NRMSE (×10²) | runtime (s) |",
+                  "|---|---|---|"]
+        for k, m in sorted(res["k_sweep"].items(), key=lambda kv: int(kv[0][2:])):
+            lines.append(f"| {k[2:]} | {_ms(m['NRMSE x1e2'])} | {_ms(m['runtime_s'], 2)} |")
+    lines += ["", f"Wall time: {res['wall_s'] / 60:.1f} min."]
+    return "\n".join(lines) + "\n"
+
+
+def annotate_overlay(jpeg: bytes, hint: SceneHint) -> bytes:
+    """The reasoner's overlay (its prediction) with the ground truth drawn in red."""
+    img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        return jpeg
+    for a in hint.annotations:
+        c = np.array([a.u, a.v])
+        d = 40 * np.array([math.cos(a.angle_rad), math.sin(a.angle_rad)])
+        cv2.line(img, tuple(map(int, c - d)), tuple(map(int, c + d)), (0, 0, 255), 2, cv2.LINE_AA)
+        cv2.circle(img, tuple(map(int, c)), 6, (0, 0, 255), -1, cv2.LINE_AA)
+    return cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 85])[1].tobytes()
+
+
+def figure_sheet(tiles: dict[str, bytes], *, columns: int = 4, tile_w: int = 320) -> np.ndarray:
+    images = []
+    for name, jpeg in sorted(tiles.items()):
+        img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+        img = cv2.resize(img, (tile_w, int(img.shape[0] * tile_w / img.shape[1])))
+        cv2.putText(img, name, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(img, name, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+        images.append(img)
+    h = max(i.shape[0] for i in images)
+    images += [np.zeros_like(images[0])] * (-len(images) % columns)
+    rows = [np.hstack([cv2.copyMakeBorder(i, 0, h - i.shape[0], 0, 0, cv2.BORDER_CONSTANT) for i in images[r:r + columns]])
+            for r in range(0, len(images), columns)]
+    return np.vstack(rows)
+
+
+def write(out: Path, rows: list, res: dict[str, Any], tiles: dict[str, bytes]) -> dict[str, Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / "results.json", "markdown": out / "results.md", "trials": out / "trials.jsonl"}
+    paths["json"].write_text(json.dumps(res, indent=2, default=float))
+    paths["markdown"].write_text(markdown(res))
+    paths["trials"].write_text("".join(json.dumps(asdict(r)) + "\n" for r in rows))
+    if tiles:
+        paths["sheet"] = out / "figure-sheet.jpg"
+        cv2.imwrite(str(paths["sheet"]), figure_sheet(tiles))
+    return paths
+
+
+def _num(v: float) -> str:
+    return "–" if v is None or not np.isfinite(v) else f"{v:.1f}"
+
+
+def _ms(m: dict, digits: int = 1) -> str:
+    return "–" if not m["n"] else f"{m['mean']:.{digits}f} ± {m['std']:.{digits}f}"

@@ -1,0 +1,72 @@
+"""The paper's metrics and tables, on hand-made trials."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from shared.annotations import PixelAnnotation, SceneHint
+from shared.cell import report
+from shared.cell.evaluate import Trial, score
+from shared.cell.metrics import axis_error_deg, closest, mae, mean_std, rmse
+from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
+
+
+def test_axis_error_treats_axes_as_lines():
+    assert axis_error_deg(0.0, math.pi) == pytest.approx(0.0)
+    assert axis_error_deg(math.radians(85), math.radians(-85)) == pytest.approx(10.0)
+    assert axis_error_deg(0.0, math.radians(90)) == pytest.approx(90.0)
+
+
+def test_aggregates():
+    assert rmse([3.0, 4.0]) == pytest.approx(math.sqrt(12.5))
+    assert mae([-2.0, 4.0, None]) == pytest.approx(3.0)
+    m = mean_std([1.0, 3.0, float("nan")])
+    assert (m.mean, m.std, m.n) == (2.0, 1.0, 2)
+    assert closest((0, 0), [(5, 5), (1, 0)]) == (1, 1.0)
+
+
+def test_score_against_closest_annotation():
+    intr = Intrinsics(fx=500.0, fy=500.0, cx=320.0, cy=240.0)
+    frame = FrameRef(camera="overhead", header=Header(), intrinsics=intr, T_world_camera=Pose(), width=640, height=480)
+    # Grasp at pixel (330, 240), depth 0.5 m → p_camera (0.01, 0, 0.5).
+    grasp = Grasp(header=Header(), frame=frame, pixel=(330.0, 240.0), angle_rad=math.radians(10), depth_m=0.5,
+                  p_camera=(0.01, 0.0, 0.5), stopped_early=True, queries=7, timings_s={"total": 1.5})
+    hint = SceneHint(object_diameter_px=200.0, annotations=[
+        PixelAnnotation(u=100.0, v=100.0, angle_rad=1.0, depth_m=0.5),
+        PixelAnnotation(u=320.0, v=240.0, angle_rad=math.radians(-20), depth_m=0.52),
+    ])
+    t = score(grasp, hint, object_name="mug", trial=0, seed=0, variant="full")
+    assert t.nrmse_x100 == pytest.approx(100 * 10 / 200)
+    assert t.ori_err_deg == pytest.approx(30.0)
+    assert t.pos_err_mm == pytest.approx(math.hypot(10.0, 20.0), rel=1e-6)
+    failed = score(Grasp(header=Header(), frame=frame, status="failed", error="oracle down"), hint,
+                   object_name="mug", trial=0, seed=0, variant="full")
+    assert failed.status == "failed" and failed.pos_err_mm is None
+
+
+def test_tables_and_files(tmp_path):
+    rows = []
+    for obj, err in (("mug", 10.0), ("hammer", 20.0)):
+        for trial in range(2):
+            rows.append(Trial(object_name=obj, trial=trial, seed=trial, variant="full", status="ok", pos_err_mm=err,
+                              nrmse_x100=5.0, ori_err_deg=4.0, stopped_early=trial == 0, runtime_s=1.0,
+                              success=trial == 0))
+            rows.append(Trial(object_name=obj, trial=trial, seed=trial, variant="no_gr", status="ok",
+                              pos_err_mm=2 * err, nrmse_x100=5.0, ori_err_deg=4.0, runtime_s=1.0))
+    res = report.tables(rows, oracle="geometric", wall_s=60.0)
+    t2 = res["table2"]
+    assert t2["per_object"]["mug"]["RMSE full (mm)"] == pytest.approx(10.0)
+    assert t2["per_object"]["hammer"]["RMSE w/o GR (mm)"] == pytest.approx(40.0)
+    assert t2["per_object"]["mug"]["success %"] == pytest.approx(50.0)
+    assert t2["total"]["RMSE full (mm)"]["mean"] == pytest.approx(15.0)
+    assert res["early_stop_rate"] == pytest.approx(0.5)
+    jpeg = cv2.imencode(".jpg", np.zeros((48, 64, 3), np.uint8))[1].tobytes()
+    tile = report.annotate_overlay(jpeg, SceneHint(annotations=[PixelAnnotation(u=30, v=20, angle_rad=0.3)]))
+    paths = report.write(tmp_path, rows, res, {"mug": tile, "hammer": jpeg})
+    md = paths["markdown"].read_text()
+    assert "| mug | 20.0 | – | – | 10.0 |" in md
+    assert cv2.imread(str(paths["sheet"])).shape[1] == 4 * 320
