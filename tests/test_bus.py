@@ -66,3 +66,18 @@ def test_pubsub_query_liveliness_through_router(zenoh_router, client_session):
         peer.wait()
         alive.close()
         results.close()
+
+
+def test_malformed_counter_logs_once_per_key_then_rate_limits(caplog):
+    import logging
+
+    from shared.malformed import MalformedCounter
+
+    counter = MalformedCounter(logging.getLogger("t"), interval_s=3600)
+    with caplog.at_level(logging.WARNING, logger="t"):
+        for _ in range(50):
+            counter.record("oracle/a", ValueError("bad"))
+        counter.record("oracle/b", ValueError("bad"))
+    assert counter.counts() == {"oracle/a": 50, "oracle/b": 1}
+    assert [r.getMessage().split(" (")[0] for r in caplog.records] == [
+        "dropped malformed sample on oracle/a", "dropped malformed sample on oracle/b"]
