@@ -104,7 +104,7 @@ _PANDA_XML = """
         <geom type="box" rgba="0.22 0.22 0.24 1"/>
       </default>
       <default class="pad">
-        <geom type="box" condim="4" friction="1.2 0.02 0.0001" solref="0.004 1"
+        <geom type="box" condim="4" friction="1.2 0.01 0.0001" solref="0.004 1"
               solimp="0.95 0.99 0.001" priority="1" rgba="0.1 0.1 0.1 1"/>
       </default>
     </default>
@@ -231,6 +231,7 @@ def load_robot_spec(path: str | Path) -> mujoco.MjSpec:
     is added :data:`TCP_OFFSET_M` along the hand's z when missing; when any of the
     actuators named here is missing, the model's own actuators, tendons and
     equalities are replaced by :func:`add_actuation`'s, so ctrl means the same.
+    Mesh and texture files are read into ``spec.assets`` (the export needs no files).
 
     Raises :class:`RobotModelError` when the file cannot be read or names are missing.
     """
@@ -246,6 +247,7 @@ def load_robot_spec(path: str | Path) -> mujoco.MjSpec:
         raise RobotModelError(
             f"robot model {path} lacks {', '.join(missing)}; it needs joints "
             f"{', '.join(ARM_JOINTS + FINGER_JOINTS)} and a body {HAND_BODY!r}")
+    _inline_files(spec, path)
     if TCP_SITE not in _names(spec.sites):
         spec.body(HAND_BODY).add_site(name=TCP_SITE, pos=[0.0, 0.0, TCP_OFFSET_M], size=[0.004, 0, 0])
     wanted = set(ARM_ACTUATORS) | {GRIPPER_ACTUATOR}
@@ -254,6 +256,28 @@ def load_robot_spec(path: str | Path) -> mujoco.MjSpec:
             spec.delete(element)
         add_actuation(spec)
     return spec
+
+
+def _inline_files(spec: mujoco.MjSpec, path: Path) -> None:
+    """Move mesh, texture and height-field files into ``spec.assets`` so the model
+    (and its export) needs no files: a remote renderer gets them as assets."""
+    base = Path(spec.modelfiledir or path.parent)
+    dirs = {"mesh": spec.meshdir, "texture": spec.texturedir, "hfield": ""}
+    assets = dict(spec.assets)
+    for kind, elements in (("mesh", spec.meshes), ("texture", spec.textures), ("hfield", spec.hfields)):
+        for i, element in enumerate(elements):
+            if not element.file:
+                continue
+            source = base / dirs[kind] / element.file
+            key = f"robot_{kind}{i}_{Path(element.file).name}"
+            try:
+                assets[key] = source.read_bytes()
+            except OSError as exc:
+                raise RobotModelError(f"robot model {path}: cannot read {kind} file {source}: {exc}") from exc
+            element.file = key
+    spec.meshdir = ""
+    spec.texturedir = ""
+    spec.assets = assets
 
 
 def dh_flange_pose(q: np.ndarray) -> np.ndarray:
