@@ -49,6 +49,7 @@ class GridView:
     view_from_original: np.ndarray
     round: str = "initial"
     hint: SceneHint | None = None
+    index: int = 0  # the pick's number in its run (0, 1, ...), in schedule order: replays key on it
 
     @property
     def n_cells(self) -> int:

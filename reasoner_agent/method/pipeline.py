@@ -1,0 +1,196 @@
+"""ORACLE-Grasp end to end on one RGB(-D) image, as a pure function of its
+inputs and the oracle's answers (no bus, no files).
+
+The rounds, each depending on the one before:
+1. SCP on the full image (skipped in the "w/o SCP" ablation);
+2. ``initial``: m picks on the full image;
+3. if early stopping is on and the m centres converged: ``crop``, m picks on
+   the crop around them (see :mod:`stopping`); if those converge too the run
+   stopped early; otherwise (or without convergence) ``full``: the picks left
+   to K on the full image;
+4. ``orientation``: when the PCA angle α of the centres so far has
+   |α| > α_min, m picks on the image turned by −α (the crop, when the run
+   stopped early), their cells turned back into the original;
+5. aggregation of every mask (IoU intersections, centroid, PCA angle);
+6. depth refinement and deprojection when a depth map is given.
+
+Each pick takes the next grid of the schedule. An oracle that cannot answer
+at all raises :class:`~reasoner_agent.oracles.base.OracleError` out of
+:func:`predict_grasp`; a pick without a valid cell is skipped and recorded.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
+
+import numpy as np
+
+from reasoner_agent.method import depth as depth_refinement
+from reasoner_agent.method.config import MethodConfig
+from reasoner_agent.method.geometry import aggregate, polygon_centre
+from reasoner_agent.method.grids import MAX_GRIDS, grid_schedule
+from reasoner_agent.method.result import STATUS_FAILED, GraspResult
+from reasoner_agent.method.rounds import run_round
+from reasoner_agent.method.stopping import converged, crop_region
+from reasoner_agent.method.views import Region, identity_view, make_view
+from reasoner_agent.oracles.base import Oracle, SceneHint
+from reasoner_agent.prompts import Prompts, load_prompts
+from shared.messages import GraspOptions, Intrinsics
+
+
+class _Run:
+    """The state of one prediction: picks so far, masks, the grid pointer."""
+
+    def __init__(self, *, oracle, rgb, depth, options, config, prompts, context, hint, pool):
+        self.oracle, self.rgb, self.depth, self.hint, self.pool = oracle, rgb, depth, hint, pool
+        self.options, self.config, self.prompts, self.context = options, config, prompts, context
+        self.height, self.width = rgb.shape[:2]
+        # At most max(K, 2m) picks while searching, then m to orient; every pair once (49 at most).
+        needed = min(max(options.iterations, 2 * options.early_stop_window) + options.early_stop_window, MAX_GRIDS)
+        self.grids = grid_schedule(iterations=options.iterations, extra=needed - options.iterations,
+                                   seed=config.seed, explicit=options.grids)
+        self.picks, self.masks = [], []
+        self.wait_s = self.views_s = 0.0
+
+    def prompt_for(self, cols: int, rows: int) -> str:
+        return self.prompts.grp(context=self.context, cols=cols, rows=rows,
+                                brief_explanation=self.options.brief_explanation,
+                                scene_context=self.options.scene_context)
+
+    def round(self, name: str, spec, count: int) -> list[np.ndarray]:
+        """Run ``count`` picks on view ``spec``; the masks of this round."""
+        start = len(self.picks)
+        outcome = run_round(self.oracle, self.rgb, self.depth, spec, self.grids[start:start + count],
+                            round_name=name, first_index=start, prompt_for=self.prompt_for, hint=self.hint,
+                            pool=self.pool)
+        self.picks += outcome.picks
+        self.masks += outcome.masks
+        self.wait_s += outcome.wait_s
+        self.views_s += outcome.views_s
+        return outcome.masks
+
+    def view_of(self, region: Region, angle_rad: float = 0.0):
+        return make_view(region, angle_rad=angle_rad, target_side=float(max(self.width, self.height)),
+                         max_zoom=self.config.max_zoom)
+
+
+def _centres(masks: list[np.ndarray]) -> np.ndarray:
+    return np.array([polygon_centre(m) for m in masks]).reshape(-1, 2)
+
+
+def _search(run: _Run) -> tuple[bool, Region | None]:
+    """Rounds 2–3: initial, then crop or the rest to K. Returns (stopped early, crop)."""
+    opts, full = run.options, Region.full(run.width, run.height)
+    m = opts.early_stop_window
+    first = run.round("initial", identity_view(run.width, run.height), m)
+    if opts.early_stop and converged(_centres(first), rho=opts.early_stop_rho, diagonal=full.diagonal):
+        crop = crop_region(first, width=run.width, height=run.height, min_side=run.config.min_crop_px)
+        cropped = run.round("crop", run.view_of(crop), m)
+        if converged(_centres(cropped), rho=opts.early_stop_rho, diagonal=crop.diagonal):
+            return True, crop
+        crop_used = crop
+    else:
+        crop_used = None
+    left = opts.iterations - len(run.picks)
+    if left > 0:
+        run.round("full", identity_view(run.width, run.height), left)
+    return False, crop_used
+
+
+def _orient(run: _Run, crop: Region | None, stopped_early: bool) -> float | None:
+    """Round 4; returns α (degrees) when it was measured."""
+    if not run.options.orientation_refinement or not run.masks:
+        return None
+    alpha = aggregate(run.masks, iou_threshold=run.options.iou_threshold).angle_rad
+    if alpha is None:
+        return None
+    if abs(math.degrees(alpha)) > run.config.alpha_min_deg:
+        region = crop if (stopped_early and crop is not None) else Region.full(run.width, run.height)
+        run.round("orientation", run.view_of(region, alpha), run.options.early_stop_window)
+    return math.degrees(alpha)
+
+
+def predict_grasp(rgb: np.ndarray, *, oracle: Oracle, depth: np.ndarray | None = None,
+                  intrinsics: Intrinsics | None = None, options: GraspOptions | None = None,
+                  config: MethodConfig | None = None, prompts: Prompts | None = None,
+                  hint: SceneHint | None = None) -> GraspResult:
+    """One grasp for ``rgb`` (h, w, 3) uint8 RGB; ``depth`` (h, w) metres.
+
+    Depth refinement and ``p_camera`` need both ``depth`` and ``intrinsics``.
+    Raises ValueError on bad image shapes, OracleError when the oracle
+    cannot answer at all.
+    """
+    t0 = time.perf_counter()
+    _check_inputs(rgb, depth, intrinsics)
+    options, config = options or GraspOptions(), config or MethodConfig()
+    prompts = prompts or load_prompts()
+    context, scp_s = "", 0.0
+    if options.scene_context:
+        context = oracle.describe(rgb, prompt=prompts.scene_context, hint=hint)
+        scp_s = time.perf_counter() - t0
+    concurrent = config.schedule == "concurrent" and config.max_in_flight > 1
+    with ThreadPoolExecutor(max_workers=config.max_in_flight) if concurrent else nullcontext() as pool:
+        run = _Run(oracle=oracle, rgb=rgb, depth=depth, options=options, config=config, prompts=prompts,
+                   context=context, hint=hint, pool=pool)
+        t_grp = time.perf_counter()
+        stopped_early, crop = _search(run)
+        alpha_deg = _orient(run, crop, stopped_early)
+        grp_s = time.perf_counter() - t_grp
+    return _finish(run, t0=t0, scp_s=scp_s, grp_s=grp_s, stopped_early=stopped_early, crop=crop,
+                   alpha_deg=alpha_deg, intrinsics=intrinsics)
+
+
+def _check_inputs(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics | None) -> None:
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"rgb: expected (h, w, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    if depth is not None:
+        if depth.shape != rgb.shape[:2]:
+            raise ValueError(f"depth: expected the RGB size {rgb.shape[1]}x{rgb.shape[0]}, "
+                             f"got {depth.shape[1] if depth.ndim > 1 else '?'}x{depth.shape[0]}")
+        if not np.issubdtype(depth.dtype, np.floating):
+            raise ValueError(f"depth: expected float metres, got {depth.dtype}")
+
+
+def _finish(run: _Run, *, t0, scp_s, grp_s, stopped_early, crop, alpha_deg, intrinsics) -> GraspResult:
+    common = dict(image_size=(run.width, run.height), picks=tuple(run.picks), scene_context=run.context,
+                  stopped_early=stopped_early, alpha_deg=alpha_deg, queries=len(run.picks),
+                  skipped_picks=sum(p.skipped for p in run.picks), oracle=run.oracle.name, model=run.oracle.model,
+                  crop=None if crop is None else (crop.cu, crop.cv, crop.width, crop.height))
+    timings = {"scp": scp_s, "grp": grp_s, "views": run.views_s}
+    if not run.masks:
+        timings.update(aggregate=0.0, refine=0.0)
+        return GraspResult(status=STATUS_FAILED, error=f"every one of the {len(run.picks)} picks was skipped",
+                           timings_s=_totals(timings, t0, scp_s + run.wait_s), **common)
+    t_agg = time.perf_counter()
+    agg = aggregate(run.masks, iou_threshold=run.options.iou_threshold)
+    t_ref = time.perf_counter()
+    refined = _refine(run, agg.pixel, intrinsics)
+    timings.update(aggregate=t_ref - t_agg, refine=time.perf_counter() - t_ref)
+    return GraspResult(pixel=agg.pixel, angle_rad=agg.angle_rad or 0.0, angle_source=agg.angle_source,
+                       intersections=len(agg.intersections), timings_s=_totals(timings, t0, scp_s + run.wait_s),
+                       **refined, **common)
+
+
+def _refine(run: _Run, pixel: tuple[float, float], intrinsics: Intrinsics | None) -> dict:
+    if run.depth is None or intrinsics is None:
+        return dict(refined_pixel=pixel, depth_note="no depth given")
+    cfg, focal = run.config, (intrinsics.fx + intrinsics.fy) / 2.0
+    if run.options.depth_refinement:
+        out = depth_refinement.refine(run.depth, pixel, focal_px=focal, r_ee_m=cfg.r_ee_m, samples=cfg.depth_samples,
+                                      mode=cfg.depth_mode, tie_m=cfg.depth_tie_m, search_px=cfg.hole_search_px)
+        at, z, z_p, note = out.pixel, out.depth_m, out.z_p_m, out.note
+    else:
+        at, note = pixel, "depth refinement off"
+        z = z_p = depth_refinement.depth_at(run.depth, pixel, search_px=cfg.hole_search_px) or 0.0
+    if z <= 0.0:
+        return dict(refined_pixel=pixel, depth_note=note or "no valid depth near the grasp pixel")
+    return dict(refined_pixel=at, depth_m=z, z_p_m=z_p, clearance_px=focal * cfg.r_ee_m / z, depth_note=note,
+                p_camera=depth_refinement.deproject(at, z, intrinsics))
+
+
+def _totals(timings: dict[str, float], t0: float, oracle_wait: float) -> dict[str, float]:
+    total = time.perf_counter() - t0
+    return {**timings, "total": total, "oracle_wait": oracle_wait, "method": max(total - oracle_wait, 0.0)}

@@ -1,0 +1,99 @@
+"""One round of GRP queries: build its gridded views, ask, record the picks.
+
+The picks of a round are independent given the scene context, so the
+concurrent schedule sends them together (at most ``max_in_flight`` at once);
+the sequential schedule asks one after the other. Answers are put back in
+schedule order whatever order they arrive in, so both schedules give the
+same picks from the same answers.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from reasoner_agent.method.geometry import as_polygon, clip_to_image
+from reasoner_agent.method.result import PickRecord
+from reasoner_agent.method.tiling import draw_grid
+from reasoner_agent.method.views import ViewSpec, cells_in_original, warp
+from reasoner_agent.oracles.base import CellAnswer, GridView, Oracle, SceneHint
+
+
+@dataclass(frozen=True, kw_only=True)
+class RoundOutcome:
+    picks: list[PickRecord]
+    masks: list[np.ndarray]  # polygons of the picks not skipped, in order
+    wait_s: float  # wall time spent waiting on the oracle
+    views_s: float  # time spent warping and drawing
+
+
+def make_views(rgb: np.ndarray, depth: np.ndarray | None, spec: ViewSpec, grids: list[tuple[int, int]], *,
+               round_name: str, first_index: int, hint: SceneHint | None) -> list[GridView]:
+    """The gridded views of one round: one warp of the image, one grid each."""
+    raw = warp(rgb, spec)
+    if raw is rgb:  # the full frame is shared by every view, read-only
+        raw = rgb.view()
+        raw.flags.writeable = False
+    depth_view = None if depth is None else warp(depth, spec, nearest=True)
+    views = []
+    for offset, (cols, rows) in enumerate(grids):
+        views.append(GridView(image=draw_grid(raw, cols, rows), raw=raw, depth=depth_view, cols=cols, rows=rows,
+                              cells_px=cells_in_original(spec, cols, rows), view_from_original=spec.view_from_original,
+                              round=round_name, hint=hint, index=first_index + offset))
+    return views
+
+
+def ask(oracle: Oracle, views: list[GridView], prompts: list[str], *,
+        pool: ThreadPoolExecutor | None) -> list[CellAnswer]:
+    """The oracle's answers, in the order of ``views`` (concurrently with a pool)."""
+    if pool is None or len(views) < 2:
+        return [_timed(oracle, v, p) for v, p in zip(views, prompts)]
+    futures = [pool.submit(_timed, oracle, v, p) for v, p in zip(views, prompts)]
+    return [f.result() for f in futures]
+
+
+def _timed(oracle: Oracle, view: GridView, prompt: str) -> CellAnswer:
+    start = time.perf_counter()
+    answer = oracle.pick_cell(view, prompt=prompt)
+    if not isinstance(answer, CellAnswer):
+        raise TypeError(f"oracle {oracle.name!r} returned {type(answer).__name__}, expected CellAnswer")
+    if answer.wait_s <= 0.0:
+        answer = CellAnswer(cell=answer.cell, explanation=answer.explanation, raw_reply=answer.raw_reply,
+                            attempts=answer.attempts, error=answer.error, wait_s=time.perf_counter() - start)
+    return answer
+
+
+def run_round(oracle: Oracle, rgb: np.ndarray, depth: np.ndarray | None, spec: ViewSpec,
+              grids: list[tuple[int, int]], *, round_name: str, first_index: int, prompt_for,
+              hint: SceneHint | None, pool: ThreadPoolExecutor | None) -> RoundOutcome:
+    """Ask one round; ``prompt_for(cols, rows)`` gives each view's GRP."""
+    start = time.perf_counter()
+    views = make_views(rgb, depth, spec, grids, round_name=round_name, first_index=first_index, hint=hint)
+    prompts = [prompt_for(v.cols, v.rows) for v in views]
+    asked = time.perf_counter()
+    answers = ask(oracle, views, prompts, pool=pool)
+    wait_s = time.perf_counter() - asked
+    height, width = rgb.shape[:2]
+    picks = [record(v, a, width=width, height=height) for v, a in zip(views, answers)]
+    masks = [as_polygon(p.polygon) for p in picks if not p.skipped]
+    return RoundOutcome(picks=picks, masks=masks, wait_s=wait_s, views_s=asked - start)
+
+
+def record(view: GridView, answer: CellAnswer, *, width: int, height: int) -> PickRecord:
+    """The pick an answer makes: its cell as a polygon of the original image,
+    or skipped with the reason (no cell read, out of range, off the image)."""
+    base = dict(index=view.index, round=view.round, grid=(view.cols, view.rows), explanation=answer.explanation,
+                wait_s=answer.wait_s)
+    cell = answer.cell
+    if cell is None:
+        return PickRecord(cell=None, skipped=True, reason=answer.error or "the oracle gave no cell", **base)
+    if not 0 <= cell < view.n_cells:
+        return PickRecord(cell=cell, skipped=True, reason=f"cell {cell} is outside 0..{view.n_cells - 1}", **base)
+    polygon = clip_to_image(as_polygon(view.cells_px[cell]), width, height)
+    if polygon is None:
+        return PickRecord(cell=cell, skipped=True, reason=f"cell {cell} lies outside the image", **base)
+    corners = tuple((float(u), float(v)) for u, v in polygon)
+    return PickRecord(cell=cell, polygon=corners, **base)

@@ -1,0 +1,113 @@
+"""``oracle-grasp predict`` as a user runs it: a subprocess on real files."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+FIELDS = {"pixel", "angle_deg", "depth_m", "p_camera", "picks", "scene_context", "stopped_early", "queries",
+          "timings_s", "oracle", "refined_pixel", "status"}
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "reasoner_agent.predict", *args], cwd=REPO, capture_output=True,
+                          text=True, timeout=60)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("predict")
+    rgb = np.full((480, 640, 3), 90, np.uint8)
+    cv2.rectangle(rgb, (250, 200), (400, 260), (200, 60, 40), -1)
+    depth_mm = np.full((480, 640), 800, np.uint16)
+    depth_mm[200:261, 250:401] = 700
+    depth_mm[240, 330] = 0  # a hole
+    paths = {name: d / name for name in ("rgb.png", "depth.png", "depth.npy", "small.npy", "k.json", "bad_k.json",
+                                         "script.json", "empty.json")}
+    cv2.imwrite(str(paths["rgb.png"]), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(paths["depth.png"]), depth_mm)
+    np.save(paths["depth.npy"], depth_mm.astype(np.float32) / 1000.0)
+    np.save(paths["small.npy"], np.ones((240, 320), np.float32))
+    paths["k.json"].write_text(json.dumps({"fx": 600.0, "fy": 600.0, "cx": 319.5, "cy": 239.5}))
+    paths["bad_k.json"].write_text(json.dumps({"fx": -1.0, "fy": 600.0, "cx": 319.5, "cy": 239.5}))
+    cells = [4, 9, 12, 20, 27, 33, 4, 5, 7]
+    paths["script.json"].write_text(json.dumps({"scene_context": "a red box", "picks": [{"cell": c} for c in cells]}))
+    paths["empty.json"].write_text(json.dumps({"picks": [None] * 12}))
+    return paths
+
+
+def scripted(files, *extra: str) -> list[str]:
+    return ["--rgb", str(files["rgb.png"]), "--oracle", "scripted", "--script", str(files["script.json"]), *extra]
+
+
+def test_json_output_with_png_and_npy_depth(files, tmp_path):
+    overlay = tmp_path / "grasp.png"
+    out = run(*scripted(files, "--depth", str(files["depth.png"]), "--intrinsics", str(files["k.json"]),
+                        "--overlay", str(overlay), "--json"))
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert FIELDS <= set(result) and result["status"] == "ok"
+    assert 0 <= result["pixel"][0] < 640 and 0 <= result["pixel"][1] < 480
+    assert -90.0 <= result["angle_deg"] < 90.0 and result["scene_context"] == "a red box"
+    assert result["queries"] == len(result["picks"]) and result["oracle"] == "scripted"
+    assert result["depth_m"] > 0 and result["p_camera"][2] == pytest.approx(result["depth_m"])
+    assert cv2.imread(str(overlay)).shape == (480, 640, 3)
+    npy = json.loads(run(*scripted(files, "--depth", str(files["depth.npy"]), "--intrinsics", str(files["k.json"]),
+                                   "--json")).stdout)
+    assert npy["refined_pixel"] == result["refined_pixel"] and npy["depth_m"] == pytest.approx(result["depth_m"])
+
+
+def test_a_json_output_replays_to_the_same_grasp(files, tmp_path):
+    first = run(*scripted(files, "--json", "--schedule", "sequential"))
+    saved = tmp_path / "run.json"
+    saved.write_text(first.stdout)
+    again = run("--rgb", str(files["rgb.png"]), "--oracle", "scripted", "--script", str(saved), "--json")
+    a, b = json.loads(first.stdout), json.loads(again.stdout)
+    assert (a["pixel"], a["angle_deg"], a["scene_context"]) == (b["pixel"], b["angle_deg"], b["scene_context"])
+    assert [p["cell"] for p in a["picks"]] == [p["cell"] for p in b["picks"]]
+
+
+def test_summary_for_a_person(files):
+    out = run(*scripted(files))
+    assert out.returncode == 0 and "grasp pixel (" in out.stdout and "queries" in out.stdout
+
+
+def test_no_grasp_exits_1_and_still_prints_json(files):
+    out = run("--rgb", str(files["rgb.png"]), "--oracle", "scripted", "--script", str(files["empty.json"]), "--json")
+    assert out.returncode == 1 and json.loads(out.stdout)["status"] == "failed"
+    assert out.stderr.strip().count("\n") == 0 and "no grasp" in out.stderr
+
+
+def closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("case", ["missing", "size", "intrinsics", "no_intrinsics", "unreachable", "grids"])
+def test_errors_are_one_clear_line(files, case):
+    rgb = ["--rgb", str(files["rgb.png"])]
+    args, expect = {
+        "missing": (["--rgb", str(files["rgb.png"]) + ".nope"], "does not exist"),
+        "size": (scripted(files, "--depth", str(files["small.npy"]), "--intrinsics", str(files["k.json"])),
+                 "same size"),
+        "intrinsics": (scripted(files, "--depth", str(files["depth.png"]), "--intrinsics", str(files["bad_k.json"])),
+                       "positive focal"),
+        "no_intrinsics": (scripted(files, "--depth", str(files["depth.png"])), "--intrinsics"),
+        "unreachable": (rgb + ["--oracle", "openai", "--base-url", f"http://127.0.0.1:{closed_port()}/v1",
+                               "--model", "m", "--oracle-option", "max_retries=0"], "could not answer"),
+        "grids": (scripted(files, "--grids", "3by4"), "--grids"),
+    }[case]
+    out = run(*args)
+    assert out.returncode not in (0, 1), out.stdout
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in out.stderr, out.stderr
+    assert expect in lines[0] and lines[0].startswith("oracle-grasp predict: ")
