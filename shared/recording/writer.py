@@ -10,6 +10,7 @@ split duration a recording is the series ``NAME_000.mcap``, ``NAME_001.mcap``...
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import os
 import time
@@ -73,6 +74,9 @@ class McapFile:
                 raise RecordingError(f"{existing} exists: choose another output name or move it away")
         final.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(self.active, "wb")
+        # Held while writing: recovery leaves a locked .active alone (a live
+        # recorder); the kernel drops the lock when the process dies, even by SIGKILL.
+        fcntl.flock(self._stream.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         self._mcap = Writer(
             self._stream,
             chunk_size=config.chunk_size_bytes,
@@ -88,7 +92,7 @@ class McapFile:
         self.first_log_ns: int | None = None
         self.messages = 0
 
-    def write(self, key: str, encoding: str, payload: bytes, *, log_time_ns: int, publish_time_ns: int) -> None:
+    def write(self, key: str, payload: bytes, *, encoding: str, log_time_ns: int, publish_time_ns: int) -> None:
         channel = self._channels.get((key, encoding))
         if channel is None:
             channel = self._register(key, encoding)
@@ -144,14 +148,14 @@ class RecordingWriter:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def write(self, key: str, encoding: str, payload: bytes, *, log_time_ns: int, publish_time_ns: int) -> None:
+    def write(self, key: str, payload: bytes, *, encoding: str, log_time_ns: int, publish_time_ns: int) -> None:
         if self._file is None:
             raise RecordingError(f"{self.config.path}: write after close")
         split_ns = self.config.split_duration_s
         first = self._file.first_log_ns
         if split_ns is not None and first is not None and log_time_ns - first >= split_ns * 1e9:
             self._rotate()
-        self._file.write(key, encoding, payload, log_time_ns=log_time_ns, publish_time_ns=publish_time_ns)
+        self._file.write(key, payload, encoding=encoding, log_time_ns=log_time_ns, publish_time_ns=publish_time_ns)
 
     def flush_if_due(self) -> float:
         """Flush when the interval is up; returns the seconds until the next flush."""
@@ -160,6 +164,12 @@ class RecordingWriter:
             self._file.flush()
             self._next_flush = now + self.config.flush_interval_s
         return max(0.0, self._next_flush - now)
+
+    def flush_now(self) -> None:
+        """Close the open chunk and flush it to the file now."""
+        if self._file is not None:
+            self._file.flush()
+            self._next_flush = self._clock() + self.config.flush_interval_s
 
     @property
     def bytes_written(self) -> int:
@@ -175,11 +185,12 @@ class RecordingWriter:
     def _finish_current(self) -> None:
         assert self._file is not None
         messages = self._file.messages
-        self._bytes_closed += self._file.tell()
         path = self._file.finish()
         self._file = None
         self.paths.append(path)
-        log.info("finished %s (%d messages, %.1f MB)", path, messages, path.stat().st_size / 1e6)
+        size = path.stat().st_size
+        self._bytes_closed += size
+        log.info("finished %s (%d messages, %.1f MB)", path, messages, size / 1e6)
 
     def close(self) -> None:
         if self._file is not None:

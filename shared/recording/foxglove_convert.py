@@ -1,0 +1,145 @@
+"""The cell's messages as Foxglove messages (``foxglove-sdk``'s protobuf schemas).
+
+Conventions: each image has the frame ``{camera}_optical`` (OpenCV: x right,
+y down, z forward), a child of ``{camera}`` (MuJoCo: looks along −z, +y up)
+rotated by π about x; camera and gripper poses are transforms from ``world``.
+Message timestamps are the headers' ``stamp_ns`` (world time), so grasp
+annotations carry the time of the frame they were computed on and Foxglove
+draws them over that frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import foxglove.messages as fm
+
+from shared.images import decode_depth_m
+from shared.messages import ArmState, Grasp, Image, Pose, RgbdFrame
+
+WORLD_FRAME = "world"
+# MuJoCo camera frame → optical frame: π about x, as (x, y, z, w).
+_OPTICAL = fm.Quaternion(x=1.0, y=0.0, z=0.0, w=0.0)
+_RAW_ENCODINGS = {"rgb8": ("rgb8", 3), "bgr8": ("bgr8", 3), "mono8": ("mono8", 1),
+                  "depth_f32_m": ("32FC1", 4), "depth_u16_mm": ("16UC1", 2)}
+AXIS_HALF_LENGTH_PX = 40.0
+FINGER_HALF_LENGTH_PX = 15.0
+_RED, _GREEN, _BLUE, _YELLOW = (fm.Color(r=1, g=0.1, b=0.1, a=1), fm.Color(r=0.1, g=0.9, b=0.2, a=1),
+                                fm.Color(r=0.2, g=0.5, b=1, a=1), fm.Color(r=1, g=0.85, b=0.1, a=1))
+_ROUND_COLOURS = {"initial": fm.Color(r=1, g=1, b=1, a=0.8), "crop": fm.Color(r=0.3, g=0.9, b=1, a=0.9),
+                  "orientation": fm.Color(r=1, g=0.5, b=1, a=0.9), "full": fm.Color(r=1, g=1, b=0.3, a=0.9)}
+
+
+def timestamp(ns: int) -> fm.Timestamp:
+    return fm.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+
+def optical_frame(camera: str) -> str:
+    return f"{camera}_optical"
+
+
+def image(img: Image, *, stamp_ns: int, frame_id: str) -> fm.RawImage | fm.CompressedImage:
+    """A raw image as RawImage (bytes as they are), JPEG/PNG colour as
+    CompressedImage, 16-bit depth PNG decoded to float metres (32FC1)."""
+    ts = timestamp(stamp_ns)
+    if img.encoding in _RAW_ENCODINGS:
+        encoding, bpp = _RAW_ENCODINGS[img.encoding]
+        return fm.RawImage(timestamp=ts, frame_id=frame_id, width=img.width, height=img.height,
+                           encoding=encoding, step=img.width * bpp, data=img.data)
+    if img.encoding == "png_depth_u16_mm":
+        depth = decode_depth_m(img)
+        return fm.RawImage(timestamp=ts, frame_id=frame_id, width=img.width, height=img.height,
+                           encoding="32FC1", step=img.width * 4, data=depth.astype("<f4").tobytes())
+    return fm.CompressedImage(timestamp=ts, frame_id=frame_id, data=img.data, format=img.encoding)
+
+
+def calibration(frame: RgbdFrame) -> fm.CameraCalibration:
+    k = frame.intrinsics
+    return fm.CameraCalibration(
+        timestamp=timestamp(frame.header.stamp_ns), frame_id=optical_frame(frame.camera),
+        width=frame.rgb.width, height=frame.rgb.height, distortion_model="plumb_bob", D=[0.0] * 5,
+        K=[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
+        R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        P=[k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    )
+
+
+def transform(pose: Pose, *, parent: str, child: str, stamp_ns: int) -> fm.FrameTransform:
+    w, x, y, z = pose.q_wxyz
+    return fm.FrameTransform(timestamp=timestamp(stamp_ns), parent_frame_id=parent, child_frame_id=child,
+                             translation=fm.Vector3(x=pose.p[0], y=pose.p[1], z=pose.p[2]),
+                             rotation=fm.Quaternion(x=x, y=y, z=z, w=w))
+
+
+def camera_transforms(frame: RgbdFrame) -> fm.FrameTransforms:
+    stamp = frame.header.stamp_ns
+    optical = fm.FrameTransform(timestamp=timestamp(stamp), parent_frame_id=frame.camera,
+                                child_frame_id=optical_frame(frame.camera),
+                                translation=fm.Vector3(x=0.0, y=0.0, z=0.0), rotation=_OPTICAL)
+    return fm.FrameTransforms(transforms=[
+        transform(frame.T_world_camera, parent=WORLD_FRAME, child=frame.camera, stamp_ns=stamp), optical])
+
+
+def joint_states(state: ArmState) -> fm.JointStates:
+    """Joints ``{arm}_joint1..7`` and both fingers at half the gripper width."""
+    joints = [
+        fm.JointState(name=f"{state.arm}_joint{i + 1}", position=q,
+                      velocity=state.dq[i] if i < len(state.dq) else None)
+        for i, q in enumerate(state.q)
+    ]
+    half = state.gripper_width_m / 2
+    joints += [fm.JointState(name=f"{state.arm}_finger_joint{i}", position=half) for i in (1, 2)]
+    return fm.JointStates(timestamp=timestamp(state.header.stamp_ns), joints=joints)
+
+
+def gripper_transforms(state: ArmState) -> fm.FrameTransforms:
+    return fm.FrameTransforms(transforms=[
+        transform(state.T_world_ee, parent=WORLD_FRAME, child=f"{state.arm}_ee", stamp_ns=state.header.stamp_ns)])
+
+
+def grasp_annotations(grasp: Grasp) -> fm.ImageAnnotations:
+    """Picks' polygons, the grasp point (before and after depth refinement),
+    its axis (green) and the fingers' closing line (blue), and a caption."""
+    ts = timestamp(grasp.frame.header.stamp_ns)
+    points = [
+        fm.PointsAnnotation(timestamp=ts, type=fm.PointsAnnotationType.LineLoop,
+                            points=[fm.Point2(x=u, y=v) for u, v in pick.polygon],
+                            outline_color=_ROUND_COLOURS.get(pick.round, _YELLOW), thickness=2.0)
+        for pick in grasp.picks if pick.polygon and not pick.skipped
+    ]
+    circles, caption = [], f"{grasp.oracle or 'oracle'}: {grasp.status}"
+    if grasp.status == "ok":
+        u, v = grasp.refined_pixel
+        dx, dy = math.cos(grasp.angle_rad), math.sin(grasp.angle_rad)
+        points += [_segment(u, v, dx, dy, AXIS_HALF_LENGTH_PX, ts, _GREEN),
+                   _segment(u, v, -dy, dx, FINGER_HALF_LENGTH_PX, ts, _BLUE)]
+        circles = [_circle(grasp.pixel, 8.0, ts, _YELLOW), _circle(grasp.refined_pixel, 12.0, ts, _RED)]
+        caption += f", depth {grasp.depth_m:.3f} m, {grasp.queries} queries"
+    else:
+        caption += f" ({grasp.error})"
+    text = fm.TextAnnotation(timestamp=ts, position=fm.Point2(x=8.0, y=20.0), text=caption, font_size=14.0,
+                             text_color=fm.Color(r=1, g=1, b=1, a=1), background_color=fm.Color(r=0, g=0, b=0, a=0.6))
+    return fm.ImageAnnotations(timestamp=ts, circles=circles, points=points, texts=[text])
+
+
+def grasp_transforms(grasp: Grasp) -> fm.FrameTransforms:
+    """The grasp point in the world as frame ``grasp_{camera}`` (position only:
+    the image angle is not a world orientation)."""
+    p = grasp.p_world
+    target = fm.FrameTransform(timestamp=timestamp(grasp.frame.header.stamp_ns), parent_frame_id=WORLD_FRAME,
+                               child_frame_id=f"grasp_{grasp.frame.camera}",
+                               translation=fm.Vector3(x=p[0], y=p[1], z=p[2]),
+                               rotation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
+    return fm.FrameTransforms(transforms=[target])
+
+
+def _segment(u: float, v: float, dx: float, dy: float, half: float, ts: fm.Timestamp, colour: fm.Color):
+    return fm.PointsAnnotation(timestamp=ts, type=fm.PointsAnnotationType.LineList,
+                               points=[fm.Point2(x=u - dx * half, y=v - dy * half),
+                                       fm.Point2(x=u + dx * half, y=v + dy * half)],
+                               outline_color=colour, thickness=3.0)
+
+
+def _circle(pixel: tuple[float, float], diameter: float, ts: fm.Timestamp, colour: fm.Color):
+    return fm.CircleAnnotation(timestamp=ts, position=fm.Point2(x=pixel[0], y=pixel[1]), diameter=diameter,
+                               thickness=2.0, outline_color=colour, fill_color=fm.Color(r=0, g=0, b=0, a=0))

@@ -1,0 +1,190 @@
+"""`oracle-grasp mcap info | recover | export` on real files, and the writer's
+split and ``.active`` naming."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from shared import codec
+from shared.images import encode_depth, encode_rgb
+from shared.messages import ArmState, Header, Pose, SimState, replace
+from shared.recording.cli import mcap_main
+from shared.recording.writer import RecordingWriter, WriterConfig
+from tests.helpers.samples import INTR, POSE, all_messages, rgbd_frame
+
+S = 1_000_000_000
+T0 = 1_765_000_000 * S
+
+
+def write(writer: RecordingWriter, key: str, msg, t_ns: int) -> None:
+    writer.write(key, codec.encode(msg), encoding=codec.zenoh_encoding(msg), log_time_ns=t_ns, publish_time_ns=t_ns)
+
+
+def test_info_reports_duration_counts_rates_and_schemas(tmp_path, capsys):
+    path = tmp_path / "info.mcap"
+    with RecordingWriter(WriterConfig(path=path, metadata={"host": "cell-pc"})) as writer:
+        for i in range(101):  # 10 s of arm state at 10 Hz
+            state = ArmState(header=Header(seq=i), arm="panda", q=(0.0,) * 7)
+            writer.write("oracle/arm/panda/state", codec.encode(state), encoding=codec.zenoh_encoding(state),
+                         log_time_ns=T0 + i * S // 10, publish_time_ns=T0)
+        for i in range(11):
+            writer.write("oracle/viz/overhead/grasp", b"\xff\xd8", encoding="image/jpeg", log_time_ns=T0 + i * S,
+                         publish_time_ns=T0)
+    assert mcap_main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"messages:\s+112\b", out) and re.search(r"duration:\s+10\.000 s", out)
+    assert re.search(r"oracle/arm/panda/state\s+101 msgs \(\s*10\.10 Hz\)\s+: oracle\.ArmState/1 \[msgpack\]", out)
+    assert re.search(r"oracle/viz/overhead/grasp\s+11 msgs \(\s*1\.10 Hz\)\s+: image/jpeg \[image/jpeg\]", out)
+    assert "oracle-grasp.recording: host=cell-pc" in out and "zstd:" in out
+
+
+def test_recover_cli_on_a_truncated_file(tmp_path, capsys):
+    path = tmp_path / "cut.mcap"
+    writer = RecordingWriter(WriterConfig(path=path, compression="lz4"))
+    for i in range(30):
+        write(writer, "oracle/arm/panda/state", ArmState(header=Header(seq=i), arm="panda", q=(0.0,) * 7), T0 + i)
+        if i in (9, 19):
+            writer.flush_now()
+    writer.flush_now()
+    active = Path(f"{path}.active")
+    data = active.read_bytes()
+    writer.close()
+    active.write_bytes(data[: len(data) - 7])  # the last chunk's message index is cut
+
+    assert mcap_main(["info", str(active)]) == 0
+    assert "NOT INDEXED" in capsys.readouterr().out
+    out_path = tmp_path / "recovered.mcap"
+    assert mcap_main(["recover", str(active), "-o", str(out_path)]) == 0
+    assert "30 messages" in capsys.readouterr().out
+    with open(out_path, "rb") as stream:
+        reader = make_reader(stream)
+        assert reader.get_summary().statistics.message_count == 30
+        seqs = [codec.decode(m.data, ArmState).header.seq for _, _, m in reader.iter_messages()]
+    assert seqs == list(range(30))
+    # A chunk cut in its middle is dropped whole; the ones before it survive.
+    active.write_bytes(data[: len(data) // 2])
+    assert mcap_main(["recover", str(active), "-o", str(tmp_path / "half.mcap")]) == 0
+    assert re.search(r": (10|20) messages", capsys.readouterr().out)
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file at all")
+    assert mcap_main(["recover", str(tmp_path / "junk.mcap")]) == 1
+    assert "not an MCAP file" in capsys.readouterr().err
+
+
+def test_split_by_duration_names_files_in_order(tmp_path):
+    config = WriterConfig(path=tmp_path / "run.mcap", split_duration_s=1.0)
+    with RecordingWriter(config) as writer:
+        for i in range(25):
+            write(writer, "oracle/arm/panda/state", ArmState(header=Header(seq=i), arm="panda", q=(0.0,) * 7),
+                  T0 + i * S // 10)
+    assert [p.name for p in writer.paths] == ["run_000.mcap", "run_001.mcap", "run_002.mcap"]
+    counts = []
+    for path in writer.paths:
+        with open(path, "rb") as stream:
+            counts.append(make_reader(stream).get_summary().statistics.message_count)
+    assert counts == [10, 10, 5] and not list(tmp_path.glob("*.active"))
+
+
+def test_writer_refuses_to_overwrite(tmp_path):
+    (tmp_path / "taken.mcap").write_bytes(b"x")
+    with pytest.raises(Exception, match="exists"):
+        RecordingWriter(WriterConfig(path=tmp_path / "taken.mcap"))
+
+
+# --------------------------------------------------------------------------- export
+
+
+def protobuf_decoder(schema):
+    """A decoder built from the file's own FileDescriptorSet: what any protobuf reader does."""
+    descriptor_pb2 = pytest.importorskip("google.protobuf.descriptor_pb2")
+    from google.protobuf import descriptor_pool, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString
+
+
+def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):
+    rgb = np.random.default_rng(1).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    depth = np.full((48, 64), 0.75, np.float32)
+    jpeg_frame = replace(rgbd_frame(), camera="hand", header=Header(seq=1, stamp_ns=2 * S),
+                         rgb=encode_rgb(rgb, "jpeg"), depth=encode_depth(depth, "png_depth_u16_mm"))
+    grasp = next(m for m in all_messages() if m.SCHEMA == "oracle.Grasp")
+    state = ArmState(header=Header(stamp_ns=3 * S), arm="panda", q=tuple(0.1 * i for i in range(7)),
+                     dq=(0.5,) * 7, gripper_width_m=0.06, T_world_ee=Pose(p=(0.4, 0.1, 0.3)))
+    source = tmp_path / "cell.mcap"
+    with RecordingWriter(WriterConfig(path=source)) as writer:
+        write(writer, "oracle/camera/overhead/rgbd", rgbd_frame(), T0)
+        write(writer, "oracle/camera/hand/rgbd", jpeg_frame, T0 + 1)
+        write(writer, "oracle/grasp/overhead", grasp, T0 + 2)
+        write(writer, "oracle/arm/panda/state", state, T0 + 3)
+        write(writer, "oracle/sim/cell/state", SimState(header=Header(), world="cell", model_id="m", qpos=np.zeros(3)), T0 + 4)
+        writer.write("oracle/viz/overhead/grasp", cv2.imencode(".jpg", rgb)[1].tobytes(), encoding="image/jpeg",
+                     log_time_ns=T0 + 5, publish_time_ns=T0 + 5)
+        writer.write("oracle/grasp/overhead", b"\x00garbage", encoding="application/msgpack;oracle.Grasp/1",
+                     log_time_ns=T0 + 6, publish_time_ns=T0 + 6)
+    out = tmp_path / "foxglove.mcap"
+    assert mcap_main(["export", str(source), "--foxglove", str(out)]) == 0
+    assert "oracle.SimState (1)" in capsys.readouterr().out
+
+    decoded: dict[str, list] = {}
+    with open(out, "rb") as stream:
+        reader = make_reader(stream)
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            assert schema.encoding == "protobuf" and schema.name.startswith("foxglove.")
+            assert channel.message_encoding == "protobuf"
+            decoded.setdefault(channel.topic, []).append((schema.name, protobuf_decoder(schema)(message.data),
+                                                          message.log_time))
+    schemas = {topic: items[0][0] for topic, items in decoded.items()}
+    assert schemas == {
+        "/oracle/camera/overhead/rgbd/rgb": "foxglove.RawImage", "/oracle/camera/overhead/rgbd/depth": "foxglove.RawImage",
+        "/oracle/camera/overhead/rgbd/calibration": "foxglove.CameraCalibration",
+        "/oracle/camera/hand/rgbd/rgb": "foxglove.CompressedImage", "/oracle/camera/hand/rgbd/depth": "foxglove.RawImage",
+        "/oracle/camera/hand/rgbd/calibration": "foxglove.CameraCalibration",
+        "/tf": "foxglove.FrameTransforms", "/oracle/grasp/overhead/annotations": "foxglove.ImageAnnotations",
+        "/oracle/arm/panda/state/joints": "foxglove.JointStates", "/oracle/viz/overhead/grasp": "foxglove.CompressedImage",
+    }
+    frame = rgbd_frame()
+    _, raw, log_time = decoded["/oracle/camera/overhead/rgbd/rgb"][0]
+    assert (raw.width, raw.height, raw.encoding, raw.step, raw.data) == (64, 48, "rgb8", 192, frame.rgb.data)
+    assert raw.frame_id == "overhead_optical" and log_time == T0
+    _, hand_depth, _ = decoded["/oracle/camera/hand/rgbd/depth"][0]
+    assert hand_depth.encoding == "32FC1"
+    assert np.allclose(np.frombuffer(hand_depth.data, "<f4"), 0.75)
+    _, calib, _ = decoded["/oracle/camera/overhead/rgbd/calibration"][0]
+    assert list(calib.K) == pytest.approx([INTR.fx, 0, INTR.cx, 0, INTR.fy, INTR.cy, 0, 0, 1])
+    _, ann, _ = decoded["/oracle/grasp/overhead/annotations"][0]
+    assert len(decoded["/oracle/grasp/overhead/annotations"]) == 1  # the garbage one is left out
+    assert (ann.circles[1].position.x, ann.circles[1].position.y) == grasp.refined_pixel
+    assert [(p.x, p.y) for p in ann.points[0].points] == grasp.picks[0].polygon
+    assert ann.timestamp.seconds * S + ann.timestamp.nanos == grasp.frame.header.stamp_ns
+    _, joints, _ = decoded["/oracle/arm/panda/state/joints"][0]
+    assert [j.name for j in joints.joints][:2] == ["panda_joint1", "panda_joint2"]
+    assert [j.position for j in joints.joints] == pytest.approx([*state.q, 0.03, 0.03])
+    transforms = {t.child_frame_id: t for _, msg, _ in decoded["/tf"] for t in msg.transforms}
+    assert set(transforms) == {"overhead", "overhead_optical", "hand", "hand_optical", "grasp_hand", "panda_ee"}
+    cam = transforms["overhead"]
+    assert (cam.translation.x, cam.translation.y, cam.translation.z) == POSE.p
+    assert (cam.rotation.w, cam.rotation.x, cam.rotation.y, cam.rotation.z) == POSE.q_wxyz
+    assert transforms["panda_ee"].translation.x == pytest.approx(0.4)
+
+
+def test_leftover_recovery_skips_a_file_a_live_recorder_holds(tmp_path):
+    from shared.recording.recover import recover_leftovers
+
+    live = RecordingWriter(WriterConfig(path=tmp_path / "live.mcap"))
+    write(live, "oracle/arm/panda/state", ArmState(header=Header(), arm="panda", q=(0.0,) * 7), T0)
+    live.flush_now()
+    dead = tmp_path / "dead.mcap.active"
+    dead.write_bytes((tmp_path / "live.mcap.active").read_bytes())  # what a killed recorder leaves
+    results = recover_leftovers(tmp_path)
+    assert [r.output.name for r in results] == ["dead.mcap"] and results[0].messages == 1
+    assert (tmp_path / "live.mcap.active").exists() and not dead.exists()
+    live.close()
+    assert (tmp_path / "live.mcap").exists()

@@ -1,0 +1,100 @@
+"""Offline re-reasoning: frames and requests recorded from a live cell,
+replayed into a fresh reasoner process (deterministic geometric oracle),
+give the grasps that were recorded."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+from contextlib import contextmanager
+from pathlib import Path
+
+import cv2
+import numpy as np
+from mcap.reader import make_reader
+
+from shared import codec
+from shared.images import encode_depth, encode_rgb
+from shared.messages import Grasp, GraspRequest, Header, Intrinsics, Pose, RgbdFrame
+from shared.recording.replay import ReplayConfig, Replayer
+from shared.session import open_session
+from tests.conftest import REPO, agent_env
+from tests.test_record_replay import Sample, publish, record_while
+
+OVERHEAD = Pose(p=(0.5, 0.0, 1.2), q_wxyz=(0.0, 1.0, 0.0, 0.0))
+INTR = Intrinsics(fx=600.0, fy=600.0, cx=320.0, cy=240.0)
+
+
+def frame(seq: int, centre: tuple[int, int], table_grey: int) -> RgbdFrame:
+    """An object (a disc with a bar sticking out) on a table 0.8 m away."""
+    rng = np.random.default_rng(seq)
+    rgb = np.clip(rng.normal(table_grey, 10, (480, 640, 3)), 0, 255).astype(np.uint8)
+    depth = np.full((480, 640), 0.80, np.float32)
+    cv2.circle(rgb, centre, 60, (200, 60, 40), -1)
+    cv2.circle(depth, centre, 60, 0.70, -1)
+    bar = (centre[0] + 60, centre[1] - 8), (centre[0] + 140, centre[1] + 8)
+    cv2.rectangle(rgb, *bar, (60, 60, 200), -1)
+    cv2.rectangle(depth, *bar, 0.74, -1)
+    return RgbdFrame(header=Header.now(seq=seq, stamp_ns=seq * 1_000_000_000), camera="overhead", world="cell",
+                     rgb=encode_rgb(rgb, "rgb8"), depth=encode_depth(depth, "depth_f32_m"),
+                     intrinsics=INTR, T_world_camera=OVERHEAD)
+
+
+def cell_traffic() -> list[Sample]:
+    samples = []
+    # Tables of different shades: the geometric oracle's image cache takes two
+    # frames with the same background for one (mean grey difference < 12).
+    for seq, centre, grey in ((1, (200, 150), 110), (2, (380, 330), 170)):
+        f = frame(seq, centre, grey)
+        req = GraspRequest(header=Header.now(), request_id=f"r-{seq}", camera="overhead",
+                           not_before_ns=f.header.stamp_ns)
+        samples += [("oracle/camera/overhead/rgbd", codec.encode(f), codec.zenoh_encoding(f)),
+                    ("oracle/request/overhead", codec.encode(req), codec.zenoh_encoding(req))]
+    return samples
+
+
+@contextmanager
+def reasoner(endpoint: str):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "reasoner_agent", "--oracle", "geometric", "--no-overlay",
+         "--mode", "client", "--connect", endpoint],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO, env=agent_env(),
+    )
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("reasoner ready"), line
+        yield proc
+    finally:
+        proc.terminate()
+        proc.wait(20)
+
+
+def grasps(path: Path) -> list[Grasp]:
+    with open(path, "rb") as stream:
+        return [codec.decode(m.data, Grasp) for _, ch, m in make_reader(stream).iter_messages(log_time_order=True)
+                if ch.topic.startswith("oracle/grasp/")]
+
+
+def what_was_decided(g: Grasp) -> tuple:
+    """Everything of a grasp but its own header and timings."""
+    picks = [(p.round, p.grid, p.cell, p.polygon, p.skipped) for p in g.picks]
+    return (g.request_id, g.status, g.error, g.frame, g.pixel, g.refined_pixel, g.angle_rad, g.depth_m, g.p_camera,
+            g.p_world, picks, g.scene_context, g.stopped_early, g.queries, g.oracle, g.model)
+
+
+def test_replayed_frames_and_requests_give_the_recorded_grasps(zenoh_router, client_settings, tmp_path):
+    traffic = cell_traffic()
+    live, offline = tmp_path / "live.mcap", tmp_path / "offline.mcap"
+    with open_session(client_settings) as recorder_session, open_session(client_settings) as other:
+        with reasoner(zenoh_router.endpoint):
+            # Frames, requests and the two grasps the reasoner answers with.
+            record_while(recorder_session, live, len(traffic) + 2, lambda: publish(other, traffic))
+        with reasoner(zenoh_router.endpoint):
+            record_while(recorder_session, offline, 2, lambda: Replayer(
+                other, [live], config=ReplayConfig(keys=("oracle/camera/**", "oracle/request/**"), rate=4.0),
+                stop=threading.Event()).run(), keys=("oracle/grasp/**",))
+    recorded, replayed = grasps(live), grasps(offline)
+    assert [g.request_id for g in recorded] == ["r-1", "r-2"] and all(g.status == "ok" for g in recorded)
+    assert recorded[0].pixel != recorded[1].pixel  # two different scenes, two different grasps
+    assert [what_was_decided(g) for g in replayed] == [what_was_decided(g) for g in recorded]
