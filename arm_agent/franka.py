@@ -104,7 +104,7 @@ _PANDA_XML = """
         <geom type="box" rgba="0.22 0.22 0.24 1"/>
       </default>
       <default class="pad">
-        <geom type="box" condim="4" friction="1.2 0.01 0.0001" solref="0.004 1"
+        <geom type="box" condim="4" friction="1.2 0.02 0.0001" solref="0.004 1"
               solimp="0.95 0.99 0.001" priority="1" rgba="0.1 0.1 0.1 1"/>
       </default>
     </default>

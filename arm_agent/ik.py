@@ -83,6 +83,8 @@ class IkSolver:
         self._hi = self.limits.upper - margin
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
+        _, R_home = self.fk(self.home_q)
+        self._yaw_home = float(np.arctan2(R_home[1, 1], R_home[0, 1]))
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position (3,), rotation (3, 3)) of the site in the world for joints ``q``."""
@@ -105,7 +107,9 @@ class IkSolver:
             JJt = J @ J.T + lam2 * np.eye(6)
             J_pinv = J.T @ np.linalg.solve(JJt, np.eye(6))
             dq = J_pinv @ err
-            dq += (np.eye(len(q)) - J_pinv @ J) @ (cfg.nullspace_gain * (self.home_q - q))
+            # The exact projector: the damped one leaks the home pull into the task.
+            null = np.eye(len(q)) - np.linalg.pinv(J) @ J
+            dq += null @ (cfg.nullspace_gain * (self.home_q - q))
             dq = np.clip(dq, -cfg.max_step_rad, cfg.max_step_rad)
             q = np.clip(q + dq, self._lo, self._hi)
         err = self._error(q, np.asarray(p_world, dtype=float), target_quat)
@@ -117,7 +121,7 @@ class IkSolver:
     def solve_top_down(self, p_world: np.ndarray, yaw: float, *, q_seed: np.ndarray | None = None) -> tuple[IkResult, float]:
         """IK for a top-down grasp at ``yaw``; tries ``yaw + π`` too. Returns (result, yaw used)."""
         best: tuple[IkResult, float] | None = None
-        for candidate in self._yaw_order(yaw):
+        for candidate in self.yaw_candidates(yaw):
             res = self.solve(p_world, top_down_rotation(candidate), q_seed=q_seed)
             if res.ok:
                 return res, candidate
@@ -125,14 +129,13 @@ class IkSolver:
                 best = (res, candidate)
         return best  # type: ignore[return-value]
 
-    def _yaw_order(self, yaw: float) -> list[float]:
+    def yaw_candidates(self, yaw: float) -> list[float]:
+        """``yaw`` and ``yaw + π`` (wrapped), the one nearer the home yaw first."""
         # Joint 7 turns the hand about the vertical: at home (q7 = π/4) the
         # fingers close along yaw_home. Try first the one of the two symmetric
         # yaws that needs the smaller turn from home, so joint 7 stays central.
-        _, R_home = self.fk(self.home_q)
-        yaw_home = float(np.arctan2(R_home[1, 1], R_home[0, 1]))
         a, b = wrap_angle(yaw), wrap_angle(yaw + np.pi)
-        return sorted((a, b), key=lambda y: abs(wrap_angle(y - yaw_home)))
+        return sorted((a, b), key=lambda y: abs(wrap_angle(y - self._yaw_home)))
 
     def _error(self, q: np.ndarray, p_target: np.ndarray, target_quat: np.ndarray) -> np.ndarray:
         p, R = self.fk(q)

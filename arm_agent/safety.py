@@ -43,7 +43,9 @@ class GraspRefused(OracleGraspError):
 class Workspace:
     """Where the TCP may grasp, in the world frame (m).
 
-    ``x_range``/``y_range`` bound the table top; ``table_z`` is its surface;
+    ``x_range``/``y_range`` bound the table top; ``table_z`` is its surface,
+    and a point more than ``table_tolerance_m`` below it is under the table
+    (less is depth noise on the table top itself);
     ``z_max`` caps how high a grasp point may be; ``reach_m`` is the largest
     distance from the shoulder (``shoulder``) at which a top-down grasp is
     still solvable for a Panda (~0.79 m, FIELD-NOTES) less a margin.
@@ -55,6 +57,7 @@ class Workspace:
     z_max: float = 0.5
     shoulder: tuple[float, float, float] = (0.0, 0.0, 0.333)
     reach_m: float = 0.76
+    table_tolerance_m: float = 0.005
 
     def __post_init__(self) -> None:
         if not (self.x_range[0] < self.x_range[1] and self.y_range[0] < self.y_range[1]):
@@ -65,7 +68,7 @@ class Workspace:
     def violation(self, p_world: np.ndarray) -> str:
         """'' when ``p_world`` may be grasped; else why not."""
         x, y, z = (float(v) for v in p_world)
-        if z < self.table_z:
+        if z < self.table_z - self.table_tolerance_m:
             return f"the point is {1000 * (self.table_z - z):.0f} mm under the table (z {z:.3f} < {self.table_z:.3f} m)"
         if z > self.z_max:
             return f"the point is above the workspace (z {z:.3f} > {self.z_max:.3f} m)"

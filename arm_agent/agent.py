@@ -1,0 +1,219 @@
+"""The arm agent: owns the simulated cell and talks to the bus.
+
+Threads: Zenoh callbacks only decode and enqueue (commands, grasps) or reply
+from a cached payload (the model query); one sim thread steps MuJoCo, runs
+the commands one at a time and publishes SimState (``sim_rate_hz``) always and
+ArmState (``arm_rate_hz`` while moving, ``idle_arm_rate_hz`` otherwise), each
+throttled on the wall clock. A ``stop`` command halts motion at once from the
+callback thread through :class:`Halt`; commands received before a stop are
+dropped, those after it run.
+
+Keys (see ``shared.keys``): in ``arm/{arm}/command``, ``grasp/{camera}``;
+out ``arm/{arm}/state|trajectory|result``, ``request/{camera}``,
+``sim/{world}/state``; queryable ``sim/{world}/model``.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+
+import zenoh
+
+from arm_agent.cell import Cell, CellConfig
+from arm_agent.cycle import PickCycle
+from shared import codec
+from shared.errors import ConfigError
+from shared.messages import ArmCommand, Grasp, SimModel
+from shared.session import AgentRuntime
+
+
+@dataclass(frozen=True, kw_only=True)
+class ArmConfig:
+    world: str = "cell"
+    arm: str = "panda"
+    cell: CellConfig = field(default_factory=CellConfig)
+    grasp_timeout_s: float = 60.0
+    sim_rate_hz: float = 40.0
+    arm_rate_hz: float = 60.0
+    idle_arm_rate_hz: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.grasp_timeout_s <= 0:
+            raise ConfigError(f"--grasp-timeout-s: expected a positive number of seconds, got {self.grasp_timeout_s}")
+        if min(self.sim_rate_hz, self.arm_rate_hz, self.idle_arm_rate_hz) <= 0:
+            raise ConfigError("state rates must be positive")
+
+
+class Halt:
+    """A stop that reaches the sim thread from any thread, in order with commands.
+
+    Each command is stamped with the stop count when it arrives; it is
+    halted (``is_set``) as soon as a later stop comes, or the agent stops.
+    """
+
+    def __init__(self, shutdown: threading.Event) -> None:
+        self._count = 0
+        self._lock = threading.Lock()
+        self._shutdown = shutdown
+
+    def trigger(self) -> None:
+        with self._lock:
+            self._count += 1
+
+    def stamp(self) -> int:
+        with self._lock:
+            return self._count
+
+    def token(self, stamp: int) -> "HaltToken":
+        return HaltToken(self, stamp)
+
+    def superseded(self, stamp: int) -> bool:
+        with self._lock:
+            return self._count != stamp or self._shutdown.is_set()
+
+
+class HaltToken:
+    """``is_set()`` like a threading.Event: True once a stop came after the stamp."""
+
+    def __init__(self, halt: Halt, stamp: int) -> None:
+        self._halt, self._stamp = halt, stamp
+
+    def is_set(self) -> bool:
+        return self._halt.superseded(self._stamp)
+
+
+class ArmAgent:
+    """Run with ``agent.run()`` (blocks until ``rt.stop``) or ``start()``/``close()``."""
+
+    def __init__(self, rt: AgentRuntime, config: ArmConfig | None = None, *, cell: Cell | None = None) -> None:
+        self.rt = rt
+        self.config = config or ArmConfig()
+        self.keys = rt.keys
+        self.cell = cell or Cell(self.config.cell)
+        self.halt = Halt(rt.stop)
+        self.commands: queue.Queue[tuple[ArmCommand, int]] = queue.Queue()
+        self.grasps: queue.Queue[tuple[int, Grasp]] = queue.Queue()
+        self._model_reply: tuple[bytes, str] = self._encode_model(self.cell.sim_model(self.config.world))
+        self._thread: threading.Thread | None = None
+        self._seq = {"sim": 0, "arm": 0}
+        self._last = {"sim": 0.0, "arm": 0.0}
+        self.cycle = PickCycle(self)
+
+    # ---------------------------------------------------------------- lifecycle
+
+    def start(self) -> None:
+        rt, cfg = self.rt, self.config
+        rt.subscribe(self.keys.arm_command(cfg.arm), ArmCommand, self._on_command)
+        rt.subscribe(self.keys.grasp("*"), Grasp, self._on_grasp)
+        rt.declare(rt.session.declare_queryable(self.keys.sim_model(cfg.world), self._on_model_query, complete=False))
+        self._thread = threading.Thread(target=self._loop, name="arm-sim", daemon=True)
+        self._thread.start()
+        rt.log.info("arm %s ready in world %s: object %s, model %s", cfg.arm, cfg.world,
+                    self.cell.object_name, self.cell.model_id)
+
+    def run(self) -> None:
+        self.start()
+        try:
+            self.rt.wait()
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        self.rt.stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10.0)
+            self._thread = None
+
+    # ---------------------------------------------------------------- Zenoh callbacks (quick)
+
+    def _on_command(self, _key: str, cmd: ArmCommand) -> None:
+        if cmd.command == "stop":
+            self.halt.trigger()
+        self.commands.put((cmd, self.halt.stamp()))
+
+    def _on_grasp(self, _key: str, grasp: Grasp) -> None:
+        self.grasps.put((time.time_ns(), grasp))
+
+    def _on_model_query(self, query: zenoh.Query) -> None:
+        payload, encoding = self._model_reply
+        query.reply(self.keys.sim_model(self.config.world), payload, encoding=encoding)
+
+    # ---------------------------------------------------------------- sim thread
+
+    def _loop(self) -> None:
+        try:
+            self.publish_state("idle", force=True)
+            while not self.rt.stop.is_set():
+                try:
+                    cmd, stamp = self.commands.get_nowait()
+                except queue.Empty:
+                    self.idle_tick("idle")
+                    self.cycle.drain_stray_grasps()
+                    continue
+                self._run_command(cmd, stamp)
+        except Exception:  # noqa: BLE001 - the sim thread logs and ends the agent instead of dying silently
+            self.rt.log.exception("the sim loop failed; stopping the arm agent")
+            self.rt.stop.set()
+
+    def _run_command(self, cmd: ArmCommand, stamp: int) -> None:
+        halted = self.halt.token(stamp)
+        log = self.rt.log
+        if cmd.command == "stop":
+            self.cell.sim.hold_here()
+            log.info("stop: holding at the current pose")
+            self.publish_state("stopped", force=True)
+            return
+        if halted.is_set():
+            log.info("%s %s dropped: a stop came after it", cmd.command, cmd.request_id or "")
+            if cmd.command in ("pick", "auto"):
+                self.cycle.publish_stopped(cmd.request_id, "a stop came before the pick started")
+            return
+        log.info("command %s %s", cmd.command, cmd.request_id or "")
+        try:
+            if cmd.command == "home":
+                self.cycle.go_observe(halted, mode="moving", camera=cmd.camera)
+            elif cmd.command == "reset":
+                self.reset(seed=cmd.seed, object_name=cmd.object_name)
+            elif cmd.command == "pick":
+                self.cycle.pick(cmd, halted)
+            elif cmd.command == "auto":
+                self.cycle.auto(cmd, halted)
+        except (ConfigError, KeyError) as exc:
+            # A bad command (an unknown object, a scene that cannot be placed) is
+            # reported and the cell stays as it was; the agent goes on.
+            reason = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            log.error("command %s failed: %s", cmd.command, reason)
+            if cmd.command in ("pick", "auto"):
+                self.cycle.publish_error(cmd.request_id, reason)
+
+    def reset(self, *, seed: int, object_name: str) -> None:
+        self.cell.reset(seed=None if seed < 0 else seed, object_name=object_name)
+        self._model_reply = self._encode_model(self.cell.sim_model(self.config.world))
+        self.rt.log.info("new scene: %s (seed %d, model %s)", self.cell.object_name, self.cell.seed, self.cell.model_id)
+        self.publish_state("idle", force=True)
+
+    def idle_tick(self, mode: str) -> None:
+        """Hold still for one control tick at real time, publishing what is due."""
+        self.cell.idle_step()
+        self.publish_state(mode)
+
+    def publish_state(self, mode: str, *, force: bool = False) -> None:
+        now = time.perf_counter()
+        cfg = self.config
+        if force or now - self._last["sim"] >= 1.0 / cfg.sim_rate_hz:
+            self._last["sim"] = now
+            self._seq["sim"] += 1
+            self.rt.put(self.keys.sim_state(cfg.world), self.cell.sim_state(cfg.world, seq=self._seq["sim"]))
+        arm_rate = cfg.arm_rate_hz if mode in ("moving", "picking") else cfg.idle_arm_rate_hz
+        if force or now - self._last["arm"] >= 1.0 / arm_rate:
+            self._last["arm"] = now
+            self._seq["arm"] += 1
+            self.rt.put(self.keys.arm_state(cfg.arm), self.cell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"]))
+
+    @staticmethod
+    def _encode_model(model: SimModel) -> tuple[bytes, str]:
+        return codec.encode(model), codec.zenoh_encoding(model)
+

@@ -1,0 +1,100 @@
+"""Grasps from the scene's ground truth, shaped as a reasoner would send them.
+
+For tests and benchmarks of the arm alone: the object's grasp annotation is
+projected into a camera of the world (pixel, image angle of its axis), the
+depth is what that camera would read there (a ray from the camera to the
+first surface), and the Grasp carries the frame it describes (intrinsics,
+``T_world_camera`` in MuJoCo's camera convention, the sim time as stamp).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
+
+_AXIS_PROBE_M = 0.02
+
+
+def camera_frame(model: mujoco.MjModel, data: mujoco.MjData, camera: str, *, stamp_ns: int) -> FrameRef:
+    """The FrameRef of ``camera`` now: intrinsics from fovy and resolution, pose from the sim."""
+    cam = model.camera(camera)
+    width, height = (int(v) for v in model.cam_resolution[cam.id])
+    fy = (height / 2) / math.tan(math.radians(float(model.cam_fovy[cam.id])) / 2)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, data.cam_xmat[cam.id])
+    return FrameRef(
+        camera=camera, header=Header.now(stamp_ns=stamp_ns),
+        intrinsics=Intrinsics(fx=fy, fy=fy, cx=width / 2, cy=height / 2),
+        T_world_camera=Pose(p=tuple(float(v) for v in data.cam_xpos[cam.id]), q_wxyz=tuple(float(v) for v in quat)),
+        width=width, height=height,
+    )
+
+
+def project(model: mujoco.MjModel, data: mujoco.MjData, frame: FrameRef, p_world: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """(u, v, p_camera OpenCV) of a world point in ``frame``'s camera."""
+    cam = model.camera(frame.camera).id
+    R = data.cam_xmat[cam].reshape(3, 3)
+    p_mj = R.T @ (np.asarray(p_world, dtype=float) - data.cam_xpos[cam])
+    p_cv = np.array([p_mj[0], -p_mj[1], -p_mj[2]])
+    k = frame.intrinsics
+    return k.fx * p_cv[0] / p_cv[2] + k.cx, k.fy * p_cv[1] / p_cv[2] + k.cy, p_cv
+
+
+def surface_hit(model: mujoco.MjModel, data: mujoco.MjData, camera: str, p_world: np.ndarray) -> np.ndarray:
+    """Where the camera's ray through ``p_world`` first meets a surface (what depth reads)."""
+    cam = model.camera(camera).id
+    origin = data.cam_xpos[cam].copy()
+    direction = np.asarray(p_world, dtype=float) - origin
+    direction /= np.linalg.norm(direction)
+    geom = np.array([-1], dtype=np.int32)
+    dist = mujoco.mj_ray(model, data, origin, direction, None, True, -1, geom)
+    if dist < 0:
+        raise ValueError(f"camera {camera!r} sees no surface towards {np.round(p_world, 3).tolist()}")
+    return origin + dist * direction
+
+
+def annotated_grasp(model: mujoco.MjModel, data: mujoco.MjData, *, center_world: np.ndarray, axis_world: np.ndarray,
+                    camera: str = "overhead", request_id: str = "", stamp_ns: int | None = None,
+                    offset_world: np.ndarray | None = None) -> Grasp:
+    """The Grasp a perfect reasoner sends for an annotation (world frame), optionally moved by ``offset_world``."""
+    stamp = int(round(data.time * 1e9)) if stamp_ns is None else stamp_ns
+    frame = camera_frame(model, data, camera, stamp_ns=stamp)
+    center = np.asarray(center_world, dtype=float) + (0.0 if offset_world is None else np.asarray(offset_world))
+    hit = surface_hit(model, data, camera, center)
+    u, v, p_cam = project(model, data, frame, hit)
+    axis = np.asarray(axis_world, dtype=float)
+    ua, va, _ = project(model, data, frame, center + _AXIS_PROBE_M * axis)
+    ub, vb, _ = project(model, data, frame, center - _AXIS_PROBE_M * axis)
+    angle = math.atan2(va - vb, ua - ub)
+    angle = (angle + math.pi / 2) % math.pi - math.pi / 2  # the axis has no direction: [−π/2, π/2)
+    return Grasp(
+        header=Header.now(stamp_ns=stamp), request_id=request_id, frame=frame, pixel=(u, v), refined_pixel=(u, v),
+        angle_rad=angle, depth_m=float(p_cam[2]), p_camera=tuple(float(x) for x in p_cam),
+        p_world=tuple(float(x) for x in hit), oracle="ground-truth",
+    )
+
+
+def object_extent(model: mujoco.MjModel, data: mujoco.MjData, body: str) -> np.ndarray:
+    """World corners (N, 3) of the bounding boxes of ``body``'s geoms."""
+    bid = model.body(body).id
+    corners = []
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    for g in np.flatnonzero(model.geom_bodyid == bid):
+        centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+        R = data.geom_xmat[g].reshape(3, 3)
+        corners.append((centre + signs * half) @ R.T + data.geom_xpos[g])
+    return np.vstack(corners)
+
+
+def off_object_point(model: mujoco.MjModel, data: mujoco.MjData, *, body: str, center_world: np.ndarray,
+                     direction_world: np.ndarray, gap_m: float = 0.05) -> np.ndarray:
+    """The point ``gap_m`` beyond the object's extent from ``center_world`` along ``direction_world`` (xy)."""
+    d = np.array([direction_world[0], direction_world[1], 0.0])
+    d /= np.linalg.norm(d)
+    c = np.asarray(center_world, dtype=float)
+    reach = float(np.max((object_extent(model, data, body) - c) @ d))
+    return c + (reach + gap_m) * d

@@ -1,0 +1,373 @@
+"""The arm agent over real Zenoh on loopback: picks, refusals, timeouts, stop.
+
+The agent runs in this process (its own client session, its own sim
+thread); the test plays the reasoner from what is on the bus: it fetches the
+model from ``sim/{world}/model``, replays the SimState that follows the
+request's ``not_before`` and answers with the ground-truth grasp, altered
+per refusal case.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+
+from arm_agent.agent import ArmAgent, ArmConfig
+from arm_agent.cell import CellConfig
+from arm_agent.deproject import camera_to_world
+from arm_agent.safety import Workspace
+from arm_agent.truth import annotated_grasp
+from arm_agent.world import TABLE_TOP_Z, annotation_to_world, load_world_mjcf
+from shared import codec
+from shared.keys import Keys
+from shared.messages import (
+    ArmCommand, ArmState, Grasp, GraspRequest, Header, PickResult, Pose, SimModel, SimState, Trajectory,
+)
+from shared.session import AgentRuntime
+from tests.helpers.inbox import Inbox
+
+KEYS = Keys()
+ARM, WORLD, CAMERA = "panda", "cell", "overhead"
+
+
+class BusReasoner:
+    """Answers grasp requests with ground truth rebuilt from the bus alone."""
+
+    def __init__(self, session) -> None:
+        self.session = session
+        self.requests = Inbox(session, KEYS.request(CAMERA), GraspRequest)
+        self.states = Inbox(session, KEYS.sim_state(WORLD), SimState)
+
+    def wait_ready(self) -> None:
+        # The agent declares its queryable before it publishes any state, and the
+        # router keeps its order: after one SimState the model query is answered.
+        self.states.get(timeout_s=30.0)
+
+    def model(self) -> tuple[SimModel, mujoco.MjModel]:
+        replies = list(self.session.get(KEYS.sim_model(WORLD), timeout=10.0))
+        msg = codec.decode(replies[0].ok.payload.to_bytes(), SimModel)
+        return msg, load_world_mjcf(msg.mjcf, msg.assets)
+
+    def grasp_for(self, request: GraspRequest, **changes) -> Grasp:
+        info, model = self.model()
+        _, state, _ = self.states.wait_for(
+            lambda _k, s, _kind: s.header.stamp_ns >= request.not_before_ns and s.model_id == info.model_id)
+        data = mujoco.MjData(model)
+        data.qpos[:] = state.qpos
+        data.time = state.header.stamp_ns / 1e9
+        mujoco.mj_forward(model, data)
+        body = model.body(info.object_body).id
+        pose = Pose(p=tuple(data.xpos[body]), q_wxyz=tuple(data.xquat[body]))
+        ann = annotation_to_world(info.annotations[0], pose)
+        offset = changes.pop("offset_world", None)
+        target_xy = changes.pop("target_xy", None)
+        if target_xy is not None:  # move the grasp to a table spot of this x, y
+            offset = np.array([target_xy[0] - ann.center[0], target_xy[1] - ann.center[1], 0.0])
+        grasp = annotated_grasp(model, data, center_world=np.array(ann.center), axis_world=np.array(ann.axis),
+                                camera=CAMERA, request_id=request.request_id, stamp_ns=state.header.stamp_ns,
+                                offset_world=offset)
+        return replace(grasp, **changes)
+
+    def close(self) -> None:
+        self.requests.close()
+        self.states.close()
+
+
+def make_agent(settings, **cell_changes) -> tuple[AgentRuntime, ArmAgent]:
+    timeout = cell_changes.pop("grasp_timeout_s", 5.0)
+    cell = CellConfig(object_name="cardboard box", seed=3, realtime=0, **cell_changes)
+    rt = AgentRuntime(role="arm", ident=ARM, settings=settings).__enter__()
+    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, cell=cell, grasp_timeout_s=timeout))
+    agent.start()
+    return rt, agent
+
+
+@pytest.fixture
+def bus(client_settings, client_session):
+    rt, agent = make_agent(client_settings)
+    reasoner = BusReasoner(client_session)
+    results = Inbox(client_session, KEYS.arm_result(ARM), PickResult)
+    arm_states = Inbox(client_session, KEYS.arm_state(ARM), ArmState)
+    trajectories = Inbox(client_session, KEYS.arm_trajectory(ARM), Trajectory)
+    reasoner.wait_ready()
+    yield agent, reasoner, results, arm_states, trajectories
+    for inbox in (reasoner, results, arm_states, trajectories):
+        inbox.close()
+    agent.close()
+    rt.__exit__(None, None, None)
+
+
+def command(session, name: str, **fields) -> None:
+    msg = ArmCommand(header=Header.now(), command=name, **fields)
+    session.put(KEYS.arm_command(ARM), codec.encode(msg), encoding=codec.zenoh_encoding(msg))
+
+
+def put_grasp(session, grasp: Grasp) -> None:
+    session.put(KEYS.grasp(CAMERA), codec.encode(grasp), encoding=codec.zenoh_encoding(grasp))
+
+
+def latest_q(arm_states: Inbox) -> np.ndarray:
+    """The joints of the next ArmState (drains what is queued, then waits for a fresh one)."""
+    _, state, _ = arm_states.wait_for(lambda *_: True)
+    while True:
+        try:
+            _, state, _ = arm_states.get(timeout_s=0.0)
+        except Exception:  # queue.Empty: what we have is the latest
+            return np.array(state.q)
+
+
+def result_for(results: Inbox, request_id: str) -> PickResult:
+    _, result, _ = results.wait_for(lambda _k, r, _kind: r.request_id == request_id, timeout_s=30.0)
+    return result
+
+
+def test_pick_over_the_bus_succeeds(bus, client_session) -> None:
+    agent, reasoner, results, arm_states, trajectories = bus
+    command(client_session, "pick", request_id="p1", camera=CAMERA)
+    _, request, _ = reasoner.requests.get()
+    assert request.request_id == "p1" and request.deadline_wall_ns > time.time_ns()
+    put_grasp(client_session, reasoner.grasp_for(request))
+    _, traj, _ = trajectories.wait_for(lambda _k, t, _kind: t.request_id == "p1")
+    assert traj.segments[:3] == ["pregrasp", "approach", "close"] and traj.segments[-1] == "observe"
+    result = result_for(results, "p1")
+    assert result.status == "succeeded" and result.success, result.reason
+    assert result.lift_height_m >= 0.08
+    assert result.object_name == "cardboard box"
+    assert result.timings_s["plan"] + result.timings_s["ik"] < 0.05
+    # The plan was published before it ran: its first sample is where the arm was.
+    assert traj.header.stamp_ns <= result.header.stamp_ns
+
+
+def test_state_rates(bus, client_session) -> None:
+    agent, reasoner, results, arm_states, _ = bus
+    sims = Inbox(client_session, KEYS.sim_state(WORLD), SimState)
+    t0 = time.monotonic()
+    n = 0
+    while time.monotonic() - t0 < 1.0:
+        sims.get()
+        n += 1
+    sims.close()
+    assert n >= 30, f"{n} SimState in 1 s"
+    command(client_session, "pick", request_id="r", camera=CAMERA)
+    _, request, _ = reasoner.requests.get()
+    put_grasp(client_session, reasoner.grasp_for(request))
+    moving = []
+    while True:
+        _, st, _ = arm_states.get()
+        if st.mode == "picking":
+            moving.append(st.header.wall_ns)
+        if len(moving) > 5 and st.mode == "idle":
+            break
+    span_s = (moving[-1] - moving[0]) / 1e9
+    assert (len(moving) - 1) / span_s >= 50, f"{len(moving)} ArmState in {span_s:.2f} s while picking"
+    assert result_for(results, "r").success
+
+
+def _refusal(bus, client_session, request_id: str, alter) -> tuple[PickResult, np.ndarray, np.ndarray]:
+    """Ask for a pick, answer with ``alter(reasoner, request)``; returns (result, q before, q after)."""
+    agent, reasoner, results, arm_states, trajectories = bus
+    q_before = latest_q(arm_states)
+    command(client_session, "pick", request_id=request_id, camera=CAMERA)
+    _, request, _ = reasoner.requests.get()
+    grasp = alter(reasoner, request)
+    put_grasp(client_session, grasp)
+    result = result_for(results, grasp.request_id)
+    if grasp.request_id == request_id:
+        q_after = latest_q(arm_states)
+    else:  # the pick itself still waits: end it
+        command(client_session, "stop")
+        assert result_for(results, request_id).status == "stopped"
+        q_after = latest_q(arm_states)
+    with pytest.raises(Exception):
+        trajectories.wait_for(lambda _k, t, _kind: t.request_id == request_id, timeout_s=0.2)
+    return result, q_before, q_after
+
+
+def _under_table(reasoner, request):
+    g = reasoner.grasp_for(request)
+    scale = (g.depth_m + 0.1) / g.depth_m  # 10 cm deeper along the same ray
+    p_cam = tuple(v * scale for v in g.p_camera)
+    return replace(g, depth_m=g.depth_m * scale, p_camera=p_cam,
+                   p_world=tuple(camera_to_world(g.frame, np.array(p_cam))))
+
+
+def _stale(reasoner, request):
+    g = reasoner.grasp_for(request)
+    return replace(g, frame=replace(g.frame, header=Header(stamp_ns=request.not_before_ns - 1_000_000)))
+
+
+REFUSALS = {
+    "request": lambda r, q: r.grasp_for(q, request_id="someone-else"),
+    "stale": _stale,
+    "status": lambda r, q: replace(r.grasp_for(q), status="failed", error="oracle unreachable"),
+    "depth": lambda r, q: replace(r.grasp_for(q), depth_m=float("nan")),
+    "workspace": lambda r, q: r.grasp_for(q, offset_world=np.array([0.0, 0.45, 0.0])),
+    "under the table": _under_table,
+}
+
+
+@pytest.mark.parametrize("case", list(REFUSALS))
+def test_refused_grasps_never_move_the_arm(bus, client_session, case: str) -> None:
+    result, q_before, q_after = _refusal(bus, client_session, f"ref-{case.replace(' ', '-')}", REFUSALS[case])
+    assert result.status == "refused" and not result.success
+    check = "workspace" if case == "under the table" else case
+    assert result.reason.startswith(f"{check}:"), result.reason
+    if case == "under the table":
+        assert "under the table" in result.reason
+    np.testing.assert_allclose(q_after, q_before, atol=1e-4)
+
+
+def test_unreachable_grasp_is_refused_by_ik(client_settings, client_session) -> None:
+    # A workspace wider than the arm's reach lets the point through to IK.
+    rt, agent = make_agent(client_settings, workspace=Workspace(
+        x_range=(0.2, 1.0), y_range=(-0.5, 0.5), table_z=TABLE_TOP_Z, reach_m=2.0))
+    reasoner = BusReasoner(client_session)
+    results = Inbox(client_session, KEYS.arm_result(ARM), PickResult)
+    arm_states = Inbox(client_session, KEYS.arm_state(ARM), ArmState)
+    trajectories = Inbox(client_session, KEYS.arm_trajectory(ARM), Trajectory)
+    try:
+        reasoner.wait_ready()
+        result, q_before, q_after = _refusal((agent, reasoner, results, arm_states, trajectories), client_session,
+                                             "far", lambda r, q: r.grasp_for(q, target_xy=(0.92, 0.0)))
+        assert result.status == "refused" and result.reason.startswith("ik:"), result.reason
+        np.testing.assert_allclose(q_after, q_before, atol=1e-4)
+    finally:
+        for inbox in (reasoner, results, arm_states, trajectories):
+            inbox.close()
+        agent.close()
+        rt.__exit__(None, None, None)
+
+
+def test_late_grasp_times_out_then_is_refused_for_its_deadline(client_settings, client_session) -> None:
+    rt, agent = make_agent(client_settings, grasp_timeout_s=0.5)
+    reasoner = BusReasoner(client_session)
+    results = Inbox(client_session, KEYS.arm_result(ARM), PickResult)
+    arm_states = Inbox(client_session, KEYS.arm_state(ARM), ArmState)
+    try:
+        q_before = latest_q(arm_states)
+        command(client_session, "pick", request_id="late", camera=CAMERA)
+        _, request, _ = reasoner.requests.get()
+        timeout = result_for(results, "late")
+        assert timeout.status == "timeout" and "within 0.5 s" in timeout.reason
+        put_grasp(client_session, reasoner.grasp_for(request))
+        late = result_for(results, "late")
+        assert late.status == "refused" and late.reason.startswith("deadline:"), late.reason
+        np.testing.assert_allclose(latest_q(arm_states), q_before, atol=1e-4)
+    finally:
+        for inbox in (reasoner, results, arm_states):
+            inbox.close()
+        agent.close()
+        rt.__exit__(None, None, None)
+
+
+def test_malformed_payloads_are_counted_and_dropped(bus, client_session) -> None:
+    agent, reasoner, results, arm_states, _ = bus
+    q_before = latest_q(arm_states)
+    before = agent.rt.malformed.total()
+    command(client_session, "pick", request_id="m1", camera=CAMERA)
+    _, request, _ = reasoner.requests.get()
+    client_session.put(KEYS.grasp(CAMERA), b"\x93not a grasp")
+    client_session.put(KEYS.arm_command(ARM), b"\xc1")
+    deadline = time.monotonic() + 5.0
+    while agent.rt.malformed.total() < before + 2 and time.monotonic() < deadline:
+        latest_q(arm_states)  # waits for the next state: the agent is alive and stepping
+    assert agent.rt.malformed.total() == before + 2
+    command(client_session, "stop")
+    assert result_for(results, "m1").status == "stopped"
+    np.testing.assert_allclose(latest_q(arm_states), q_before, atol=1e-4)
+
+
+def test_stop_halts_a_pick_in_motion(bus, client_session) -> None:
+    agent, reasoner, results, arm_states, trajectories = bus
+    command(client_session, "pick", request_id="s1", camera=CAMERA)
+    _, request, _ = reasoner.requests.get()
+    put_grasp(client_session, reasoner.grasp_for(request))
+    arm_states.wait_for(lambda _k, s, _kind: s.mode == "picking" and np.abs(s.dq).max() > 0.05)
+    command(client_session, "stop")
+    result = result_for(results, "s1")
+    assert result.status == "stopped" and not result.success
+    _, stopped, _ = arm_states.wait_for(lambda _k, s, _kind: s.mode == "stopped")
+    later = state_after(arm_states, stopped.header.stamp_ns + 500_000_000)
+    still = state_after(arm_states, later.header.stamp_ns + 300_000_000)
+    # Braked from the speed it had (a short coast), then held still, far from the plan's end.
+    assert np.abs(np.array(later.q) - stopped.q).max() < 0.03
+    np.testing.assert_allclose(still.q, later.q, atol=1e-3)
+    _, traj, _ = trajectories.wait_for(lambda _k, t, _kind: t.request_id == "s1")
+    assert np.abs(np.array(still.q) - traj.q[-1]).max() > 0.05
+
+
+def state_after(arm_states: Inbox, stamp_ns: int) -> ArmState:
+    _, state, _ = arm_states.wait_for(lambda _k, s, _kind: s.header.stamp_ns >= stamp_ns)
+    return state
+
+
+def test_reset_makes_a_new_scene_and_model(bus, client_session) -> None:
+    agent, reasoner, *_ = bus
+    before, _ = reasoner.model()
+    command(client_session, "reset", object_name="mug", seed=11)
+    reasoner.states.wait_for(lambda _k, s, _kind: s.model_id != before.model_id)
+    after, _ = reasoner.model()
+    assert after.object_name == "mug" and after.model_id != before.model_id
+
+
+def test_auto_with_an_unknown_object_reports_an_error_and_the_agent_goes_on(bus, client_session) -> None:
+    agent, reasoner, results, *_ = bus
+    before, _ = reasoner.model()
+    command(client_session, "auto", request_id="bad", object_name="teapot", count=2)
+    result = result_for(results, "bad")
+    assert result.status == "error" and "teapot" in result.reason and "mug" in result.reason
+    command(client_session, "reset", object_name="hammer", seed=1)
+    reasoner.states.wait_for(lambda _k, s, _kind: s.model_id != before.model_id)
+    assert reasoner.model()[0].object_name == "hammer"
+
+
+def test_auto_runs_picks_on_new_scenes(bus, client_session) -> None:
+    agent, reasoner, results, *_ = bus
+    first, _ = reasoner.model()
+    command(client_session, "auto", request_id="auto", count=2, seed=20, camera=CAMERA)
+    seen = []
+    for i in (1, 2):
+        _, request, _ = reasoner.requests.get()
+        assert request.request_id == f"auto-{i}"
+        model, _ = reasoner.model()
+        seen.append(model.model_id)
+        put_grasp(client_session, reasoner.grasp_for(request))
+        result = result_for(results, f"auto-{i}")
+        assert result.status == "succeeded", result.reason
+    assert len({first.model_id, *seen}) == 3
+
+
+def test_cli_process_serves_the_cell_and_stops_on_sigterm(zenoh_router, client_session) -> None:
+    from tests.conftest import REPO, agent_env
+
+    reasoner = BusReasoner(client_session)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "arm_agent", "--mode", "client", "--connect", zenoh_router.endpoint,
+         "--realtime", "0", "--object", "kettle", "--seed", "4"],
+        cwd=REPO, env=agent_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        _, state, _ = reasoner.states.get(timeout_s=60.0)
+        model, _ = reasoner.model()
+        assert model.object_name == "kettle" and model.model_id == state.model_id
+        assert "hand" in model.cameras and "overhead" in model.cameras
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0, proc.stderr.read()
+    finally:
+        reasoner.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_cli_rejects_an_unknown_object() -> None:
+    from arm_agent.cli import main
+
+    assert main(["--object", "teapot"]) == 2

@@ -1,0 +1,175 @@
+"""Picks on the simulated cell, without the bus: every library object at its
+annotated grasp, picks beside the object, the grasp checks and the geometry."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import mujoco
+import numpy as np
+import pytest
+
+from arm_agent.cell import Cell, CellConfig
+from arm_agent.deproject import DeprojectionError, camera_to_world, deproject
+from arm_agent.ik import wrap_angle
+from arm_agent.objects import object_names
+from arm_agent.pick_plan import PickConfig, grasp_height, plan_pick
+from arm_agent.safety import Expectation, GraspRefused, vet
+from arm_agent.truth import annotated_grasp, camera_frame, object_extent, off_object_point
+from arm_agent.world import OBJECT_BODY, OBSERVE_Q, TABLE_TOP_Z
+from shared.messages import replace
+
+EXPECT = Expectation(request_id="t", not_before_ns=0)
+
+
+def ready_cell(name: str, seed: int) -> Cell:
+    cell = Cell(CellConfig(seed=seed, object_name=name, realtime=0))
+    assert cell.at_observe() or cell.run(cell.plan_observe()).completed
+    return cell
+
+
+def truth_grasp(cell: Cell, *, offset_world: np.ndarray | None = None):
+    ann = cell.world.annotations_world()[0]
+    return annotated_grasp(cell.world.model, cell.world.data, center_world=np.array(ann.center),
+                           axis_world=np.array(ann.axis), request_id="t", offset_world=offset_world)
+
+
+def pick(cell: Cell, grasp):
+    point = vet(grasp, expect=EXPECT, workspace=cell.workspace, arrived_wall_ns=time.time_ns())
+    return cell.run_pick(cell.plan_pick(point))
+
+
+def off_object_offset(cell: Cell) -> np.ndarray:
+    """From the annotation to a table spot 5 cm clear of the object, across the grasp axis."""
+    ann = cell.world.annotations_world()[0]
+    c, a = np.array(ann.center), np.array(ann.axis)
+    across = np.array([-a[1], a[0], 0.0])
+    for d in (across, -across, a[:2].tolist() + [0.0], [-a[0], -a[1], 0.0]):
+        p = off_object_point(cell.world.model, cell.world.data, body=OBJECT_BODY, center_world=c, direction_world=d)
+        p[2] = TABLE_TOP_Z + 0.001
+        if not cell.workspace.violation(p):
+            return p - c
+    raise AssertionError("no free table spot beside the object inside the workspace")
+
+
+@pytest.mark.parametrize("name", object_names())
+def test_pick_at_the_annotated_grasp_succeeds(name: str) -> None:
+    cell = ready_cell(name, seed=0)
+    outcome = pick(cell, truth_grasp(cell))
+    assert outcome.success, f"{name}: {outcome.reason}"
+    assert outcome.lift_height_m >= 0.08
+    assert cell.at_observe()  # released and back at the observe pose
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("name", object_names())
+def test_pick_at_the_annotated_grasp_succeeds_on_more_seeds(name: str, seed: int) -> None:
+    cell = ready_cell(name, seed=seed)
+    outcome = pick(cell, truth_grasp(cell))
+    assert outcome.success, f"{name} seed {seed}: {outcome.reason}"
+
+
+@pytest.mark.parametrize("name", object_names())
+def test_pick_beside_the_object_fails_and_says_so(name: str) -> None:
+    cell = ready_cell(name, seed=0)
+    outcome = pick(cell, truth_grasp(cell, offset_world=off_object_offset(cell)))
+    assert outcome.completed and not outcome.success
+    assert "not lifted" in outcome.reason
+    # The hand may brush a tall object on the way down, but nothing is carried.
+    assert outcome.lift_height_m < PickConfig().success_lift_m
+
+
+def test_stop_halts_the_arm_where_it_is() -> None:
+    cell = ready_cell("bottle", seed=0)
+    point = vet(truth_grasp(cell), expect=EXPECT, workspace=cell.workspace, arrived_wall_ns=time.time_ns())
+    plan = cell.plan_pick(point)
+    stop = threading.Event()
+    ticks = []
+
+    def on_tick(segment: str) -> None:
+        ticks.append(segment)
+        if segment == "approach":
+            stop.set()
+
+    outcome = cell.run_pick(plan, stop=stop, on_tick=on_tick)
+    assert not outcome.completed and outcome.reason == "stopped"
+    assert "close" not in ticks
+    q_stop = cell.sim.q()
+    for _ in range(250):  # 1 s
+        cell.sim.step(2)
+    q_rest = cell.sim.q()
+    # The servos brake from the speed the arm had: a short coast, then still.
+    assert np.abs(q_rest - q_stop).max() < 0.03
+    assert np.abs(q_rest - plan.q_grasp).max() > 0.05  # it did not go on to the grasp
+    for _ in range(250):
+        cell.sim.step(2)
+    np.testing.assert_allclose(cell.sim.q(), q_rest, atol=1e-4)
+
+
+def test_observe_pose_keeps_the_arm_out_of_the_overhead_view() -> None:
+    cell = Cell(CellConfig(object_name="mug", realtime=0))
+    model, data = cell.world.model, cell.world.data
+    np.testing.assert_allclose(cell.sim.q(), OBSERVE_Q, atol=1e-3)
+    with mujoco.Renderer(model, 120, 160) as renderer:
+        renderer.enable_segmentation_rendering()
+        renderer.update_scene(data, camera="overhead")
+        seg = renderer.render()
+    geoms = seg[..., 0][seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)]
+    seen = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g]) for g in geoms}
+    robot = {f"link{i}" for i in range(8)} | {"hand", "left_finger", "right_finger"}
+    assert OBJECT_BODY in seen
+    assert not seen & robot, f"the arm is in the overhead view: {seen & robot}"
+
+
+def test_grasp_height_goes_below_the_point_but_never_into_the_table() -> None:
+    cfg = PickConfig()
+    assert grasp_height(0.10, table_z=0.0, config=cfg) == pytest.approx(0.10 - cfg.grasp_depth_m)
+    assert grasp_height(0.05, table_z=0.0, config=cfg) == pytest.approx(0.025)  # the object's middle
+    assert grasp_height(0.01, table_z=0.0, config=cfg) == pytest.approx(cfg.min_tcp_height_m)
+    assert grasp_height(-0.004, table_z=0.0, config=cfg) == pytest.approx(cfg.min_tcp_height_m)
+
+
+def test_start_outside_a_joint_range_is_refused_for_limits() -> None:
+    cell = ready_cell("hammer", seed=0)
+    point = deproject(truth_grasp(cell))
+    q_now = cell.sim.q()
+    q_now[5] = -0.1  # joint 6 below its −0.0175 rad bound
+    with pytest.raises(GraspRefused) as info:
+        plan_pick(point, ik=cell.ik, planner=cell.planner, q_now=q_now, width_now=0.08,
+                  observe_q=cell.observe_q(), table_z=TABLE_TOP_Z)
+    assert info.value.check == "limits" and "joint6" in info.value.detail
+
+
+def test_deprojection_agrees_with_the_world_and_turns_the_axis_into_a_closing_yaw() -> None:
+    cell = ready_cell("screwdriver", seed=2)
+    grasp = truth_grasp(cell)
+    ann = cell.world.annotations_world()[0]
+    point = deproject(grasp)
+    np.testing.assert_allclose(point.p_world, grasp.p_world)
+    # Without p_world, the pixel and depth give the same point.
+    from_pixel = deproject(replace(grasp, p_world=(0.0, 0.0, 0.0), p_camera=(0.0, 0.0, 0.0)))
+    np.testing.assert_allclose(from_pixel.p_world, grasp.p_world, atol=1e-6)
+    axis_yaw = np.arctan2(ann.axis[1], ann.axis[0])
+    assert abs(np.sin(point.axis_yaw - axis_yaw)) < 1e-3  # same line, either direction
+    assert abs(np.cos(wrap_angle(point.yaw - point.axis_yaw))) < 1e-9  # fingers close across it
+
+
+def test_deprojection_refuses_a_point_that_does_not_match_its_frame() -> None:
+    cell = ready_cell("mug", seed=0)
+    grasp = truth_grasp(cell)
+    moved = tuple(np.array(grasp.p_world) + [0.05, 0.0, 0.0])
+    with pytest.raises(DeprojectionError, match="does not match its frame"):
+        deproject(replace(grasp, p_world=moved))
+    with pytest.raises(DeprojectionError, match="invalid depth"):
+        deproject(replace(grasp, depth_m=-0.2))
+
+
+def test_camera_frame_round_trip() -> None:
+    cell = ready_cell("kettle", seed=0)
+    frame = camera_frame(cell.world.model, cell.world.data, "overhead", stamp_ns=0)
+    p_world = camera_to_world(frame, np.array([0.1, -0.05, 0.9]))
+    assert p_world[2] == pytest.approx(frame.T_world_camera.p[2] - 0.9)  # looking straight down
+    corners = object_extent(cell.world.model, cell.world.data, OBJECT_BODY)
+    assert corners[:, 2].min() > TABLE_TOP_Z - 0.005
