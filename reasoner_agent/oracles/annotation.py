@@ -1,0 +1,136 @@
+"""The annotation oracle: answers from the scene's ground-truth grasps.
+
+In simulation the cell knows where a person would take the object (the
+object library's grasp annotations, projected into the frame by
+:func:`shared.annotations.project_annotations` into a
+:class:`~shared.annotations.SceneHint`). This oracle picks the cell that
+holds the chosen annotation's centre, so a run with it measures the ceiling
+of the method: what the grids, crops and refinements make of perfect picks.
+Optional seeded noise on the centre (pixels, or a fraction of the object's
+image diameter) turns it into a robustness study, and an optional spread
+along the annotated axis gives the method's PCA an axis to find; both are
+drawn from the seed and the view alone, so concurrent and sequential runs
+give the same answers.
+
+It needs the hint: with none it raises OracleError, since it only works in
+simulation, on frames whose scene carries annotations.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from reasoner_agent.oracles.base import CellAnswer, GridView, OracleError, PixelAnnotation, SceneHint
+from shared.errors import ConfigError
+
+NO_HINT = ("the annotation oracle only works in simulation, on frames with the scene's grasp annotations "
+           "(a SceneHint from shared.annotations.project_annotations); use the geometric or an LMM oracle otherwise")
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnnotationConfig:
+    """Which annotation to aim at, and how much noise to add to it."""
+
+    index: int = 0  # 0 = the primary (first) annotation
+    noise_px: float = 0.0  # standard deviation of the centre's noise, pixels
+    noise_rel: float = 0.0  # ... as a fraction of the object's bounding-circle diameter (added)
+    # Picks spread evenly along the annotated axis, up to this fraction of the object's
+    # diameter either side: a person pointing at different spots of one handle. The
+    # method's PCA needs such a spread to find an axis; 0 aims every pick at the centre.
+    axis_spread_rel: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.index < 0:
+            raise ConfigError(f"index {self.index}: expected >= 0 (0 = the primary annotation)")
+        if not (0.0 <= self.noise_px <= 1e4 and 0.0 <= self.noise_rel <= 10.0):
+            raise ConfigError(f"noise_px {self.noise_px}, noise_rel {self.noise_rel}: expected noise_px in "
+                              "0..10000 pixels and noise_rel in 0..10 object diameters")
+        if not 0.0 <= self.axis_spread_rel <= 1.0:
+            raise ConfigError(f"axis_spread_rel {self.axis_spread_rel}: expected 0..1 object diameters")
+
+
+class AnnotationOracle:
+    """Describe and pick from ground truth."""
+
+    name = "annotation"
+    model = "ground-truth"
+
+    def __init__(self, config: AnnotationConfig | None = None) -> None:
+        self.config = config or AnnotationConfig()
+
+    def describe(self, image: np.ndarray, *, prompt: str, hint: SceneHint | None = None) -> str:
+        """The object's name and its annotated grasp parts. Raises OracleError without a hint."""
+        if hint is None:
+            raise OracleError(NO_HINT)
+        name = hint.object_name or "object"
+        labels = list(dict.fromkeys(a.label for a in hint.annotations if a.label))
+        if not hint.annotations:
+            return f"A {name}, with no annotated grasp."
+        if not labels:
+            return f"A {name}, to be grasped where its annotation says."
+        return f"A {name}, to be grasped by its {_listed(labels)}."
+
+    def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
+        """The cell holding the chosen annotation's centre (with its noise), or the
+        nearest cell when the centre is outside the view. Raises OracleError
+        without a hint, or when the chosen annotation does not exist."""
+        target = self._target(view.hint)
+        u, v = self._noisy_centre(target, view)
+        cell, inside = nearest_cell(view.cells_px, u, v)
+        where = "lies in this cell" if inside else "lies outside this view; this is the nearest cell"
+        label = f" ({target.label})" if target.label else ""
+        explanation = f"The annotated grasp{label} at ({u:.0f}, {v:.0f}) px {where}."
+        return CellAnswer(cell=cell, explanation=explanation, raw_reply=f"GRID_CELL: {cell}\nEXPLANATION: {explanation}")
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def _target(self, hint: SceneHint | None) -> PixelAnnotation:
+        if hint is None:
+            raise OracleError(NO_HINT)
+        if self.config.index >= len(hint.annotations):
+            raise OracleError(f"annotation {self.config.index} asked for, but the scene hint has "
+                              f"{len(hint.annotations)} visible annotation(s); use index 0..{len(hint.annotations) - 1}")
+        return hint.annotations[self.config.index]
+
+    def _noisy_centre(self, target: PixelAnnotation, view: GridView) -> tuple[float, float]:
+        diameter = view.hint.object_diameter_px if view.hint else 0.0
+        sigma = self.config.noise_px + self.config.noise_rel * diameter
+        spread = self.config.axis_spread_rel * diameter
+        if sigma <= 0.0 and spread <= 0.0:
+            return target.u, target.v
+        # One stream per (seed, view): independent of the order the picks are asked in.
+        digest = hashlib.sha1(usedforsecurity=False)
+        digest.update(f"{view.cols}x{view.rows}/{view.round}".encode())
+        digest.update(np.ascontiguousarray(view.view_from_original, dtype=np.float64).data)
+        rng = np.random.default_rng([self.config.seed, int.from_bytes(digest.digest()[:8], "little")])
+        du, dv = rng.normal(0.0, 1.0, size=2) * sigma
+        along = rng.uniform(-1.0, 1.0) * spread
+        return (target.u + float(du) + along * float(np.cos(target.angle_rad)),
+                target.v + float(dv) + along * float(np.sin(target.angle_rad)))
+
+
+def nearest_cell(cells_px: np.ndarray, u: float, v: float) -> tuple[int, bool]:
+    """(index of the cell whose polygon holds (u, v), True), or (the nearest cell, False)."""
+    best, best_distance = 0, -np.inf
+    for i, polygon in enumerate(np.asarray(cells_px, dtype=np.float32)):
+        distance = cv2.pointPolygonTest(polygon.reshape(-1, 1, 2), (float(u), float(v)), True)
+        if distance >= 0:
+            return i, True  # the first cell that holds it: a point on a shared edge goes to the lower index
+        if distance > best_distance:
+            best, best_distance = i, distance
+    return best, False
+
+
+def _listed(words: list[str]) -> str:
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + f" or {words[-1]}"
+
+
+def create(**opts) -> AnnotationOracle:
+    """The registry's entry point: ``make_oracle("annotation", index=0, noise_px=...)``."""
+    return AnnotationOracle(AnnotationConfig(**opts))
