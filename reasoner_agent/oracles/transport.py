@@ -29,6 +29,7 @@ from typing import Any
 import httpx
 
 from reasoner_agent.oracles.base import OracleError, OracleUnavailable
+from shared.errors import ConfigError
 
 log = logging.getLogger("oracle.reasoner.http")
 
@@ -63,11 +64,11 @@ class RetryPolicy:
 
     def __post_init__(self) -> None:
         if not 0 <= self.max_retries <= 20:
-            raise ValueError(f"max_retries {self.max_retries}: expected 0..20")
+            raise ConfigError(f"max_retries {self.max_retries}: expected 0..20")
         if not 0 <= self.backoff_initial_s <= self.backoff_max_s:
-            raise ValueError("backoff: expected 0 <= backoff_initial_s <= backoff_max_s")
+            raise ConfigError("backoff: expected 0 <= backoff_initial_s <= backoff_max_s")
         if self.max_retry_after_s < 0:
-            raise ValueError("max_retry_after_s: expected >= 0")
+            raise ConfigError("max_retry_after_s: expected >= 0")
 
     def delay_s(self, retry: int, retry_after_s: float | None, rng: random.Random) -> float:
         """Wait before retry number ``retry`` (0-based)."""
@@ -136,6 +137,12 @@ def _clip(text: str) -> str:
     return text if len(text) <= MAX_DETAIL_CHARS else text[: MAX_DETAIL_CHARS - 3] + "..."
 
 
+def _reason(err: OracleError) -> str:
+    if isinstance(err, ServerFailed):
+        return f"HTTP {err.status} ({err.detail})"
+    return str(err.__cause__ or err).split(";")[0]
+
+
 def _retryable(status: int) -> bool:
     return status in RETRY_STATUSES or status >= 500
 
@@ -184,7 +191,7 @@ class JsonClient:
                 return JsonReply(body=outcome.body, wait_s=time.monotonic() - start, attempts=attempt + 1)
             if attempt == retries:
                 raise outcome
-            log.warning("%s %s: %s; retry %d/%d in %.2f s", self.what, url, outcome, attempt + 1, retries, delay)
+            log.warning("%s %s: %s; retry %d/%d in %.2f s", self.what, url, _reason(outcome), attempt + 1, retries, delay)
             if self._closed.wait(delay):
                 raise OracleError(f"{self.what} client for {url} closed while waiting to retry") from outcome
         raise AssertionError("unreachable")
@@ -202,6 +209,7 @@ class JsonClient:
                 "reachable, that --base-url is right, and that the read timeout allows for the model's "
                 "time per request"
             )
+            err.__cause__ = exc
             return self._delay(attempt, None), err
         except RuntimeError as exc:  # httpx raises this on a closed client
             raise OracleError(f"{self.what} client for {url} is closed ({exc})") from exc

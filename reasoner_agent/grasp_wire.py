@@ -1,0 +1,72 @@
+"""A method result on a frame, as the wire's :class:`~shared.messages.Grasp`.
+
+The method speaks OpenCV camera axes (x right, y down, z forward); the
+frame's ``T_world_camera`` follows MuJoCo (x right, y up, z backward: the
+camera looks along −z). The grasp point goes to the world through the
+MuJoCo camera frame: p_mj = diag(1, −1, −1) · p_cv, p_world = R · p_mj + t.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from reasoner_agent.method.result import GraspResult
+from shared.annotations import pose_matrix
+from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose, RgbdFrame, Vec3
+
+MJ_FROM_CV = np.diag([1.0, -1.0, -1.0])
+_NO_INTRINSICS = Intrinsics(fx=1.0, fy=1.0, cx=0.0, cy=0.0)
+
+
+def p_world_from_camera(p_camera: Vec3, T_world_camera: Pose) -> Vec3:
+    """An OpenCV-camera point (m) in the world, through a MuJoCo-convention camera pose."""
+    R, t = pose_matrix(T_world_camera)
+    p = R @ (MJ_FROM_CV @ np.asarray(p_camera, dtype=float)) + t
+    return (float(p[0]), float(p[1]), float(p[2]))
+
+
+def frame_ref(frame: RgbdFrame) -> FrameRef:
+    return FrameRef(camera=frame.camera, header=frame.header, intrinsics=frame.intrinsics,
+                    T_world_camera=frame.T_world_camera, width=frame.rgb.width, height=frame.rgb.height)
+
+
+def no_frame_ref(camera: str) -> FrameRef:
+    """The FrameRef of a grasp that had no frame to work on (size 0 says so)."""
+    return FrameRef(camera=camera, header=Header(), intrinsics=_NO_INTRINSICS, T_world_camera=Pose(), width=0, height=0)
+
+
+def grasp_message(result: GraspResult, frame: RgbdFrame, *, request_id: str, seq: int,
+                  timings_s: dict[str, float], error: str = "") -> Grasp:
+    """The Grasp of ``result`` computed on ``frame``. ``error`` (a deadline
+    missed) turns an ok result into a failed one, keeping its fields."""
+    has_point = result.ok and result.depth_m > 0.0
+    status = "failed" if (error or not result.ok) else "ok"
+    return Grasp(
+        header=Header.now(seq=seq, stamp_ns=frame.header.stamp_ns),
+        request_id=request_id, frame=frame_ref(frame), status=status, error=error or result.error,
+        pixel=_pair(result.pixel), refined_pixel=_pair(result.refined_pixel), angle_rad=float(result.angle_rad),
+        depth_m=float(result.depth_m) if has_point else 0.0,
+        p_camera=_triple(result.p_camera) if has_point else (0.0, 0.0, 0.0),
+        p_world=p_world_from_camera(result.p_camera, frame.T_world_camera) if has_point else (0.0, 0.0, 0.0),
+        picks=result.wire_picks(), scene_context=result.scene_context, stopped_early=result.stopped_early,
+        queries=result.queries, skipped_picks=result.skipped_picks,
+        timings_s={**{k: float(v) for k, v in result.timings_s.items()}, **timings_s},
+        oracle=result.oracle, model=result.model,
+    )
+
+
+def failed_grasp(*, camera: str, frame: RgbdFrame | None, request_id: str, seq: int, error: str,
+                 oracle: str, model: str, timings_s: dict[str, float] | None = None) -> Grasp:
+    """A Grasp that says why there is none (no frame, deadline, oracle down)."""
+    stamp = frame.header.stamp_ns if frame is not None else 0
+    return Grasp(header=Header.now(seq=seq, stamp_ns=stamp), request_id=request_id,
+                 frame=frame_ref(frame) if frame is not None else no_frame_ref(camera),
+                 status="failed", error=error, oracle=oracle, model=model, timings_s=dict(timings_s or {}))
+
+
+def _pair(value) -> tuple[float, float]:
+    return (float(value[0]), float(value[1]))
+
+
+def _triple(value) -> Vec3:
+    return (float(value[0]), float(value[1]), float(value[2]))
