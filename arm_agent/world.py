@@ -231,7 +231,11 @@ class World:
         self.scene = draw_scene(seed, config=self.config, object_name=object_name)
         self._spec = build_spec(self.scene, config=self.config)
         self.model = self._spec.compile()
+        # World time runs on across scenes: frames and requests compare stamps
+        # with it, so a new scene must never start earlier than the old one ended.
+        t_prev = self.data.time if getattr(self, "data", None) is not None else 0.0
         self.data = mujoco.MjData(self.model)
+        self.data.time = t_prev
         self.model_id = f"{self.scene.object_name.replace(' ', '_')}-{seed}-{uuid.uuid4().hex[:8]}"
         self.object_spec = get_object(self.scene.object_name)
         self._object_qpos = int(self.model.joint(OBJECT_JOINT).qposadr[0])

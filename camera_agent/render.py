@@ -14,7 +14,7 @@ Conventions (checked against rendered scenes in tests/test_camera_render.py):
 Colour and depth come from two passes because MuJoCo's colour pass draws the
 skybox and planes with depth offsets (0.4–0.8 mm here, metres at the sky);
 the segmentation pass writes exact depth. Shadows and reflections are off by
-default: they cost 4× the render time and add nothing a grasp needs.
+default: they cost about 4× the render time here (bench/bench_camera.py).
 """
 
 from __future__ import annotations
@@ -34,23 +34,27 @@ from shared.messages import MAX_IMAGE_SIDE, Intrinsics, Pose
 
 # A pixel this close to the far plane saw nothing.
 FAR_FRACTION = 0.999
+DEFAULT_SIZE = (640, 480)
 
 
 @dataclass(frozen=True, kw_only=True)
 class RenderConfig:
-    """Which camera and how: image size in pixels, shadows on or off."""
+    """Which camera and how: image size in pixels (None: the camera's ``resolution``
+    in the scene, else 640x480), shadows and reflections on or off."""
 
     camera: str
-    width: int = 640
-    height: int = 480
+    width: int | None = None
+    height: int | None = None
     shadows: bool = False
 
     def __post_init__(self) -> None:
         if not self.camera:
             raise ValueError("camera: expected a camera name of the scene, e.g. 'overhead'")
+        if (self.width is None) != (self.height is None):
+            raise ValueError("size: give both width and height, or neither (the camera's resolution)")
         for name in ("width", "height"):
             value = getattr(self, name)
-            if not 0 < value <= MAX_IMAGE_SIDE:
+            if value is not None and not 0 < value <= MAX_IMAGE_SIDE:
                 raise ValueError(f"{name} {value}: expected 1..{MAX_IMAGE_SIDE} pixels")
 
 
@@ -65,11 +69,12 @@ class RenderedView:
 
 
 def load_model(mjcf: str, *, assets: dict[str, bytes] | None = None, path: str | None = None,
-               width: int = 640, height: int = 480) -> mujoco.MjModel:
+               width: int = 0, height: int = 0) -> mujoco.MjModel:
     """Compile a scene from an MJCF string (with its assets) or a file ``path``.
 
-    The offscreen buffer is grown to the image size if the scene asks for less.
-    Raises SceneError with MuJoCo's message when the scene does not compile.
+    The offscreen buffer is grown to ``width`` x ``height`` if given (a
+    :class:`SceneRenderer` grows it to its image size anyway). Raises
+    SceneError with MuJoCo's message when the scene does not compile.
     """
     try:
         if path is not None:
@@ -91,6 +96,16 @@ def intrinsics_from_fovy(fovy_deg: float, *, width: int, height: int) -> Intrins
     """Pinhole intrinsics of a MuJoCo camera (pixel-centre convention above)."""
     f = (height / 2.0) / math.tan(math.radians(fovy_deg) / 2.0)
     return Intrinsics(fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0)
+
+
+def image_size(model: mujoco.MjModel, camera_id: int, config: RenderConfig) -> tuple[int, int]:
+    """(width, height): the configured size, else the camera's resolution if it has one, else 640x480."""
+    if config.width is not None and config.height is not None:
+        return config.width, config.height
+    width, height = (int(v) for v in model.cam_resolution[camera_id])
+    if width > 1 and height > 1:  # MuJoCo's default resolution is 1x1: "not set"
+        return width, height
+    return DEFAULT_SIZE
 
 
 def camera_pose(data: mujoco.MjData, camera_id: int) -> Pose:
@@ -116,13 +131,17 @@ class SceneRenderer:
             raise SceneError(f"the scene has no camera {config.camera!r}; its cameras: {camera_names(model)}")
         if model.cam_sensorsize[self.camera_id].any():
             raise SceneError(f"camera {config.camera!r} sets sensorsize/focal; give it a fovy instead")
+        self.width, self.height = image_size(model, self.camera_id, config)
         self.data = mujoco.MjData(model)
         self.intrinsics = intrinsics_from_fovy(float(model.cam_fovy[self.camera_id]),
-                                               width=config.width, height=config.height)
+                                               width=self.width, height=self.height)
         self._open_gl()
 
     def _open_gl(self) -> None:
-        w, h = self.config.width, self.config.height
+        w, h = self.width, self.height
+        # The offscreen buffer must hold the image; scenes often leave it at 640x480.
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, w)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, h)
         self._gl = mujoco.GLContext(w, h)
         self._gl.make_current()
         self._con = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150.value)

@@ -88,7 +88,7 @@ def encode_depth(depth_m: np.ndarray, encoding: str = "depth_f32_m", *, png_leve
 
 
 def decode_rgb(image: Image) -> np.ndarray:
-    """The ``(H, W, 3)`` uint8 RGB array of a colour :class:`Image`.
+    """The ``(H, W, 3)`` uint8 RGB array of a colour :class:`Image` (a writable array of its own).
 
     Raises SchemaError when the encoding is not a colour one or the bytes do
     not decode to the stated size.
@@ -99,7 +99,7 @@ def decode_rgb(image: Image) -> np.ndarray:
         arr = np.frombuffer(image.data, np.uint8).reshape(image.height, image.width, channels)
         if enc == "bgr8":
             return cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
-        return np.repeat(arr, 3, axis=2) if enc == "mono8" else arr
+        return np.repeat(arr, 3, axis=2) if enc == "mono8" else arr.copy()  # writable, like every other path
     if enc not in ("jpeg", "png"):
         raise SchemaError(_SCHEMA, "encoding", f"a colour encoding {['rgb8', 'bgr8', 'mono8', 'jpeg', 'png']}", repr(enc))
     arr = _imdecode(image, cv2.IMREAD_COLOR)
@@ -107,7 +107,7 @@ def decode_rgb(image: Image) -> np.ndarray:
 
 
 def decode_depth_m(image: Image) -> np.ndarray:
-    """The ``(H, W)`` float32 depth in metres of a depth :class:`Image` (0 = no return).
+    """The ``(H, W)`` float32 depth in metres of a depth :class:`Image` (0 = no return; a writable array).
 
     Raises SchemaError when the encoding is not a depth one or the bytes do
     not decode to the stated size and type.

@@ -177,3 +177,12 @@ def test_a_robot_model_file_replaces_the_bundled_one(tmp_path):
     assert world.model.nq == 16 and world.model.body(OBJECT_BODY).id >= 0
     with pytest.raises(ConfigError, match="no such file"):
         WorldConfig(robot_mjcf=str(tmp_path / "none.xml"))
+
+
+def test_world_time_runs_on_across_resets():
+    # Frames and grasp requests compare stamps with world time: a new scene
+    # starting at t=0 would make the previous scene's frames look fresh.
+    world = World(seed=0)
+    t_first = world.time_ns
+    world.reset(seed=1)
+    assert world.time_ns > t_first

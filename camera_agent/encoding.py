@@ -1,0 +1,66 @@
+"""How the camera encodes its frames: the choice of encodings and their options.
+
+Measured by ``bench/bench_camera.py`` at 640x480 on the 2-core development
+machine (arm cell scene, overhead camera; "noisy" adds a real sensor's noise,
+sigma 2 grey levels and 1 mm, which is what real frames look like to a codec):
+
+======================  ==============  ==============  =========  =========
+encoding                bytes (clean)   bytes (noisy)   encode ms  decode ms
+======================  ==============  ==============  =========  =========
+rgb8                    921 600         921 600         0.05       0.00
+png, zlib level 1       34 225          485 975         5–18       2–7
+jpeg q90                9 061           24 435          0.6–0.8    0.8–1.0
+depth_f32_m             1 228 800       1 228 800       0.45       0.07
+depth_u16_mm            614 400         614 400         0.65       0.09
+png_depth_u16_mm, l. 1  5 139           166 591         3.7–9.8    0.7–3.0
+======================  ==============  ==============  =========  =========
+
+At 30 Hz raw colour + float depth is 2.15 MB per frame, 65 MB/s: free in CPU,
+fine on loopback and wired Gigabit, and exact. JPEG colour + 16-bit PNG depth
+is 10–190 kB per frame (0.4–6 MB/s) for 1–10 ms of CPU per frame: the choice
+for Wi-Fi, remote machines or long recordings. PNG colour costs more CPU than
+it saves once there is sensor noise. The default is raw: the cell's agents
+usually share a machine or a switch, and raw depth is lossless.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.images import (DEFAULT_JPEG_QUALITY, DEFAULT_PNG_LEVEL, DEPTH_ENCODINGS, RGB_ENCODINGS,
+                           encode_depth, encode_rgb)
+from shared.messages import Image
+
+# What the CLI offers for depth: the lossless float and the compact 16-bit PNG
+# (raw u16 is accepted too: half the bytes of float32 at no CPU).
+DEPTH_CHOICES = ("depth_f32_m", "png_depth_u16_mm", "depth_u16_mm")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EncodingConfig:
+    """Encodings of a frame's colour and depth images."""
+
+    rgb: str = "rgb8"
+    depth: str = "depth_f32_m"
+    jpeg_quality: int = DEFAULT_JPEG_QUALITY
+    png_level: int = DEFAULT_PNG_LEVEL
+
+    def __post_init__(self) -> None:
+        if self.rgb not in RGB_ENCODINGS:
+            raise ValueError(f"rgb encoding {self.rgb!r}: expected one of {list(RGB_ENCODINGS)}")
+        if self.depth not in DEPTH_ENCODINGS:
+            raise ValueError(f"depth encoding {self.depth!r}: expected one of {list(DEPTH_ENCODINGS)}")
+        if not 1 <= self.jpeg_quality <= 100:
+            raise ValueError(f"jpeg quality {self.jpeg_quality}: expected 1..100")
+        if not 0 <= self.png_level <= 9:
+            raise ValueError(f"png level {self.png_level}: expected 0..9 (zlib)")
+
+
+def encode_view(rgb: np.ndarray, depth_m: np.ndarray | None, config: EncodingConfig) -> tuple[Image, Image | None]:
+    """Colour (H, W, 3) uint8 and depth (H, W) metres as the configured images."""
+    rgb_image = encode_rgb(rgb, config.rgb, jpeg_quality=config.jpeg_quality, png_level=config.png_level)
+    if depth_m is None:
+        return rgb_image, None
+    return rgb_image, encode_depth(depth_m, config.depth, png_level=config.png_level)

@@ -1,0 +1,213 @@
+"""The MuJoCo camera: follows a world's SimState and renders what it shows.
+
+The world's owner (the arm agent) puts ``SimState`` on ``{prefix}/sim/{world}/state``
+and answers ``{prefix}/sim/{world}/model`` with the compiled scene. This loop
+keeps only the latest state (a one-slot mailbox, never a queue), renders it
+at most at the configured rate, and stamps each frame with that state's sim
+time. A new ``model_id`` makes it fetch the model again and rebuild the
+renderer. While the state does not change it republishes the last frame once
+a second, so that a subscriber that joins a paused world still sees it.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from camera_agent.agent import CameraConfig, EncodedView, FramePublisher, Ticker
+from camera_agent.errors import SceneError
+from camera_agent.render import RenderConfig, SceneRenderer, load_model
+from shared import codec
+from shared.errors import SchemaError
+from shared.messages import SimModel, SimState
+from shared.session import AgentRuntime
+
+REPEAT_S = 1.0
+WAITING_LOG_S = (2.0, 10.0)  # first "waiting" line, then one every ...
+FETCH_RETRY_S = 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimCameraConfig:
+    """Which world to follow and how to render it; ``scene_path`` replaces the model fetch."""
+
+    world: str = "cell"
+    render: RenderConfig
+    scene_path: str | None = None
+    fetch_timeout_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not self.world or "/" in self.world or "*" in self.world:
+            raise ValueError(f"world {self.world!r}: expected a name without '/' or '*', e.g. 'cell'")
+        if self.fetch_timeout_s <= 0:
+            raise ValueError(f"fetch timeout {self.fetch_timeout_s} s: expected > 0")
+
+
+class LatestState:
+    """A one-slot mailbox: the newest SimState replaces the older one."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._state: SimState | None = None
+        self._count = 0
+
+    def put(self, state: SimState) -> None:
+        with self._cond:
+            self._state, self._count = state, self._count + 1
+            self._cond.notify_all()
+
+    def wait_newer(self, count: int, timeout_s: float) -> tuple[SimState | None, int]:
+        """The latest state and its arrival number, once one newer than ``count`` came (or on timeout)."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._count > count, timeout=timeout_s)
+            return self._state, self._count
+
+
+class QuietLog:
+    """Logs ``what`` when nothing has happened for a while: after 2 s, then every 10 s."""
+
+    def __init__(self, log, what: str) -> None:
+        self._log, self._what = log, what
+        self.reset()
+
+    def reset(self) -> None:
+        self._since = time.monotonic()
+        self._next_s = WAITING_LOG_S[0]
+
+    def check(self, detail: str) -> None:
+        quiet_s = time.monotonic() - self._since
+        if quiet_s >= self._next_s:
+            self._log.warning("%s (%s for %.0f s)", self._what, detail, quiet_s)
+            self._next_s += WAITING_LOG_S[1]
+
+
+class SimCamera:
+    """Renders a world's states from one camera and publishes the frames."""
+
+    def __init__(self, rt: AgentRuntime, config: CameraConfig, sim: SimCameraConfig) -> None:
+        self.rt, self.config, self.sim = rt, config, sim
+        self.state_key = rt.keys.sim_state(sim.world)
+        self.model_key = rt.keys.sim_model(sim.world)
+        self.latest = LatestState()
+        self._renderer: SceneRenderer | None = None
+        self._model_id: str | None = None
+        self._next_fetch = 0.0
+        self._bad_shape_for: str | None = None
+        self._failed_model_id: str | None = None
+        self.rendered = 0
+
+    def run(self) -> None:
+        """Until ``rt.stop``: wait for states, render them at the rate, publish."""
+        publisher = FramePublisher(self.rt, self.config.camera, world=self.sim.world)
+        self.rt.subscribe(self.state_key, SimState, lambda _key, state: self.latest.put(state))
+        size = "the camera's size" if self.sim.render.width is None else \
+            f"{self.sim.render.width}x{self.sim.render.height}"
+        self.rt.log.info("camera %s: following %s at up to %.3g Hz (%s, shadows %s)", self.config.camera,
+                         self.state_key, self.config.rate_hz, size, "on" if self.sim.render.shadows else "off")
+        if self.sim.scene_path:
+            self._install(load_model("", path=self.sim.scene_path), model_id=None)
+        try:
+            self._loop(publisher)
+        finally:
+            self._close_renderer()
+
+    def _loop(self, publisher: FramePublisher) -> None:
+        ticker, count, view, last_put = Ticker(self.config.rate_hz), 0, None, 0.0
+        quiet = QuietLog(self.rt.log, f"camera {self.config.camera}: waiting for {self.state_key}")
+        while not self.rt.stop.is_set():
+            state, new_count = self.latest.wait_newer(count, timeout_s=0.25)
+            if new_count > count:
+                quiet.reset()
+                if self.rt.stop.wait(ticker.remaining_s()):
+                    break
+                state, latest_count = self.latest.wait_newer(count, timeout_s=0)  # the freshest after the wait
+                fresh = self._render(state)
+                ticker.tick()
+                if fresh is None:
+                    continue  # not renderable yet (no scene): try the latest state again next tick
+                count, view = latest_count, fresh
+                publisher.publish(view)
+                last_put = time.monotonic()
+                continue
+            quiet.check("no SimState yet" if state is None else "no new SimState; the last frame is repeated")
+            if view is not None and time.monotonic() - last_put >= REPEAT_S:
+                publisher.publish(view)
+                last_put = time.monotonic()
+
+    def _render(self, state: SimState) -> EncodedView | None:
+        """The encoded view of ``state``, or None when it cannot be rendered yet (logged)."""
+        if not self._ensure_model(state):
+            return None
+        renderer = self._renderer
+        qpos = np.asarray(state.qpos, dtype=np.float64)
+        if qpos.shape != (renderer.model.nq,):
+            if self._bad_shape_for != state.model_id:
+                self.rt.log.error("camera %s: SimState has %s qpos values, the scene has %d; not rendering "
+                                  "(model_id %s)", self.config.camera, qpos.shape, renderer.model.nq, state.model_id)
+                self._bad_shape_for = state.model_id
+            return None
+        renderer.set_state(qpos)
+        rendered = renderer.render()
+        self.rendered += 1
+        return EncodedView.encode(rgb=rendered.rgb, depth_m=rendered.depth_m, intrinsics=rendered.intrinsics,
+                                  T_world_camera=rendered.T_world_camera, stamp_ns=state.header.stamp_ns,
+                                  encoding=self.config.encoding)
+
+    def _ensure_model(self, state: SimState) -> bool:
+        if self.sim.scene_path:
+            return self._renderer is not None
+        if self._renderer is not None and state.model_id == self._model_id:
+            return True
+        if time.monotonic() < self._next_fetch or state.model_id == self._failed_model_id:
+            return False
+        self._next_fetch = time.monotonic() + FETCH_RETRY_S
+        model = self._fetch()
+        if model is None:
+            return False
+        if model.model_id != state.model_id:
+            # The world has moved on (or not yet answered for this scene): never
+            # render one scene's state with another scene's model.
+            self._next_fetch = 0.0
+            return False
+        try:
+            compiled = load_model(model.mjcf, assets=model.assets)
+            self._install(compiled, model_id=model.model_id)
+        except SceneError as exc:
+            self.rt.log.error("camera %s: cannot render model %s from %s (waiting for another model): %s",
+                              self.config.camera, model.model_id, self.model_key, exc)
+            self._failed_model_id = model.model_id
+            return False
+        return True
+
+    def _fetch(self) -> SimModel | None:
+        self.rt.log.info("camera %s: fetching the scene from %s", self.config.camera, self.model_key)
+        try:
+            for reply in self.rt.session.get(self.model_key, timeout=self.sim.fetch_timeout_s):
+                if reply.ok is None:
+                    self.rt.log.warning("camera %s: %s answered an error: %s", self.config.camera, self.model_key,
+                                        reply.err.payload.to_string())
+                    continue
+                return codec.decode(reply.ok.payload.to_bytes(), SimModel)
+        except SchemaError as exc:
+            self.rt.log.error("camera %s: malformed model from %s: %s", self.config.camera, self.model_key, exc)
+            return None
+        self.rt.log.warning("camera %s: no answer from %s within %.0f s; retrying", self.config.camera,
+                            self.model_key, self.sim.fetch_timeout_s)
+        return None
+
+    def _install(self, model: mujoco.MjModel, *, model_id: str | None) -> None:
+        self._close_renderer()
+        self._renderer = SceneRenderer(model, self.sim.render)
+        self._model_id = model_id
+        self._bad_shape_for = None
+        self.rt.log.info("camera %s: scene %s ready (nq %d, %dx%d)", self.config.camera,
+                         model_id or self.sim.scene_path, model.nq, self._renderer.width, self._renderer.height)
+
+    def _close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
