@@ -37,6 +37,7 @@ class CellOptions:
     camera_rate_hz: float = 5.0
     record: Path | None = None
     log_dir: Path = Path("out/logs")
+    robot_mjcf: str = ""
 
     def __post_init__(self) -> None:
         if self.oracle not in ORACLES:
@@ -51,7 +52,8 @@ def cell_specs(opts: CellOptions) -> list[AgentSpec]:
     if opts.record is not None:
         specs.append(AgentSpec(name="recorder", argv=["record", "-o", str(opts.record)], role="recorder", stop_order=50))
     specs.append(AgentSpec(name="arm", argv=["arm", "--world", "cell", "--arm", "panda", "--seed", str(opts.seed),
-                                             "--realtime", str(opts.realtime)], role="arm", stop_order=2))
+                                             "--realtime", str(opts.realtime)]
+                       + (["--robot-mjcf", opts.robot_mjcf] if opts.robot_mjcf else []), role="arm", stop_order=2))
     specs.append(AgentSpec(name="camera", argv=["camera", "--source", "mujoco", "--world", "cell", "--camera", "overhead",
                                                 "--rate", str(opts.camera_rate_hz)], role="camera", stop_order=0))
     reasoner = ["reasoner", "--oracle", opts.oracle, "--cameras", "overhead"]
@@ -71,6 +73,7 @@ def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="first scene seed (default 0)")
     p.add_argument("--realtime", type=float, default=1.0, help="sim speed: 1 = real time, 0 = as fast as the CPU allows")
     p.add_argument("--camera-rate", type=float, default=5.0, dest="camera_rate", help="camera frames per second (default 5)")
+    p.add_argument("--robot-mjcf", default="", metavar="FILE.xml", help="a Panda MJCF (meshes) with the same joint names")
     p.add_argument("--out", type=Path, default=None, help="output folder (default out/<command>-<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("-v", "--verbose", action="count", default=0)
@@ -176,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _raise_interrupt)  # stop the children on SIGTERM as on Ctrl-C
     try:
         opts = CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
-                           realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=out / "logs")
+                           realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=out / "logs",
+                           robot_mjcf=args.robot_mjcf)
     except OracleGraspError as exc:
         print(f"oracle-grasp demo: error: {exc}", file=sys.stderr)
         return 2
@@ -188,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
                 AgentRuntime(role="demo", settings=cell.settings, handle_signals=False) as rt:
             client = CellClient(rt, watchdog=cell.check)
             client.latest_state(timeout_s=60)
-            say(f"cell up in {time.monotonic() - start:.1f} s; {args.picks} picks")
+            say(f"cell up in {time.monotonic() - start:.1f} s (router {cell.endpoint}); {args.picks} picks")
             for i in range(1, args.picks + 1):
                 lines.append(run_pick(client, i, args.seed + i - 1, out, args.pick_timeout))
                 say(lines[-1].text(args.picks))

@@ -130,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         opts = CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
-                           realtime=args.realtime, camera_rate_hz=args.camera_rate, log_dir=out / "logs")
+                           realtime=args.realtime, camera_rate_hz=args.camera_rate, log_dir=out / "logs",
+                           robot_mjcf=args.robot_mjcf)
     except OracleGraspError as exc:
         print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
         return 2
