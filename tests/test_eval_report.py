@@ -69,4 +69,4 @@ def test_tables_and_files(tmp_path):
     paths = report.write(tmp_path, rows, res, {"mug": tile, "hammer": jpeg})
     md = paths["markdown"].read_text()
     assert "| mug | 20.0 | – | – | 10.0 |" in md
-    assert cv2.imread(str(paths["sheet"])).shape[1] == 4 * 320
+    assert paths["sheet"].suffix == ".png" and cv2.imread(str(paths["sheet"])).shape[1] == 4 * 320

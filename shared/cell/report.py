@@ -126,7 +126,7 @@ def write(out: Path, rows: list, res: dict[str, Any], tiles: dict[str, bytes]) -
     paths["markdown"].write_text(markdown(res))
     paths["trials"].write_text("".join(json.dumps(asdict(r)) + "\n" for r in rows))
     if tiles:
-        paths["sheet"] = out / "figure-sheet.jpg"
+        paths["sheet"] = out / "figure-sheet.png"
         cv2.imwrite(str(paths["sheet"]), figure_sheet(tiles))
     return paths
 

@@ -1,0 +1,41 @@
+"""``oracle-grasp eval`` end to end on one object: a live cell, the ablations
+on one scene, a real pick, the paper's tables written out."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+from tests.conftest import REPO, agent_env
+
+
+def test_eval_one_object_with_ablations(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "shared.cli", "eval", "--objects", "mug", "--trials", "1", "--ablation", "--k-sweep",
+         "--json", "--out", str(tmp_path)],
+        cwd=REPO, env=agent_env(), capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert res["objects"] == ["mug"] and res["trials"] == 1
+    mug = res["table2"]["per_object"]["mug"]
+    for column in res["table2"]["columns"][:-1]:
+        assert math.isfinite(mug[column]), column
+    assert mug["success %"] in (0.0, 100.0)
+    assert set(res["table1"]) == {"full", "no_scp"}
+    assert sorted(res["k_sweep"]) == ["K=3", "K=4", "K=5", "K=6"]
+    assert "ETA" in proc.stderr
+    assert (tmp_path / "results.md").read_text().startswith("# ORACLE-Grasp eval")
+    assert (tmp_path / "figure-sheet.png").stat().st_size > 0
+    trials = (tmp_path / "trials.jsonl").read_text().splitlines()
+    assert len(trials) == 1 + 4 + 4  # full pick + ablations + K sweep
+
+
+def test_eval_rejects_unknown_objects(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "shared.cli", "eval", "--objects", "anvil", "--trials", "1",
+                           "--out", str(tmp_path)], cwd=REPO, env=agent_env(), capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 1
+    assert "unknown objects ['anvil']" in proc.stderr and "mug" in proc.stderr
