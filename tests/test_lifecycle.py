@@ -1,4 +1,4 @@
-"""An agent process stops within 2 s on SIGINT and SIGTERM, every time
+"""Agent processes stop within 2 s on SIGINT and SIGTERM, every time
 (the zenoh-python exit-hang pitfall: sessions must always be closed)."""
 
 from __future__ import annotations
@@ -10,13 +10,36 @@ import time
 
 import pytest
 
+from shared.keys import Keys
 from tests.conftest import REPO, agent_env
 
 RUNS = 20
+STOP_WITHIN_S = 2.0
+# Real agents, each with its callback subscribers, queryables and tokens declared.
+AGENTS = {
+    "reasoner": (["reasoner", "--oracle", "geometric"], "reasoner"),
+    "arm": (["arm", "--realtime", "0"], "arm"),
+    "camera": (["camera", "--source", "mujoco", "--world", "cell", "--camera", "overhead"], "camera"),
+    "record": (["record", "-o", "{tmp}/run{run}.mcap"], "recorder"),
+    "router": (["router", "--listen", "{free}"], "router"),
+}
+
+
+def stop_and_time(proc: subprocess.Popen, sig: signal.Signals) -> float:
+    start = time.monotonic()
+    proc.send_signal(sig)
+    try:
+        rc = proc.wait(timeout=STOP_WITHIN_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        pytest.fail(f"still running {STOP_WITHIN_S} s after {sig.name}")
+    assert rc in (0, 130), proc.stderr.read() if proc.stderr else rc
+    return time.monotonic() - start
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_agent_stops_within_2s(zenoh_router, sig):
+def test_test_agent_stops_within_2s_every_time(zenoh_router, sig):
     for run in range(RUNS // 2):
         proc = subprocess.Popen(
             [sys.executable, "-m", "tests.helpers.bus_peer", "--mode", "client", "--connect", zenoh_router.endpoint,
@@ -24,13 +47,37 @@ def test_agent_stops_within_2s(zenoh_router, sig):
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=agent_env(),
         )
         assert proc.stdout.readline().strip() == "ready"
-        start = time.monotonic()
-        proc.send_signal(sig)
-        try:
-            rc = proc.wait(timeout=2.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            pytest.fail(f"run {run}: still running 2 s after {sig.name}")
-        assert rc == 0, proc.stderr.read()
-        assert time.monotonic() - start < 2.0
+        assert stop_and_time(proc, sig) < STOP_WITHIN_S
+
+
+def run_agent_cycles(name: str, runs: int, zenoh_router, client_session, tmp_path) -> None:
+    argv, role = AGENTS[name]
+    from tests.conftest import free_port
+
+    for run in range(runs):
+        args = [a.format(tmp=tmp_path, run=run, free=f"tcp/127.0.0.1:{free_port()}") for a in argv]
+        if name != "router":
+            args[1:1] = ["--mode", "client", "--connect", zenoh_router.endpoint]
+        proc = subprocess.Popen([sys.executable, "-m", "shared.cli", *args], cwd=REPO, env=agent_env(),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        key = Keys().alive(role, "*")
+        deadline = time.monotonic() + 30
+        if name != "router":  # a second router is not reachable from our session; it is up when it listens
+            while not list(r for r in client_session.liveliness().get(key, timeout=1.0) if r.ok is not None):
+                assert proc.poll() is None, proc.stderr.read()
+                assert time.monotonic() < deadline, f"{name} never came up"
+        else:
+            time.sleep(1.0)  # no bus signal from an unconnected router; give it its start-up time
+        sig = signal.SIGINT if run % 2 == 0 else signal.SIGTERM
+        assert stop_and_time(proc, sig) < STOP_WITHIN_S
+
+
+@pytest.mark.parametrize("name", sorted(AGENTS))
+def test_real_agent_stops_on_sigint_and_sigterm(name, zenoh_router, client_session, tmp_path):
+    run_agent_cycles(name, 2, zenoh_router, client_session, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(AGENTS))
+def test_real_agent_stops_within_2s_20_times(name, zenoh_router, client_session, tmp_path):
+    run_agent_cycles(name, RUNS, zenoh_router, client_session, tmp_path)

@@ -1,0 +1,42 @@
+"""``oracle-grasp``: every sub-command answers --help; unknown ones fail."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from shared.cli import COMMANDS
+from tests.conftest import REPO, agent_env
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "shared.cli", *args], cwd=REPO, env=agent_env(),
+                          capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_every_command_has_help(name):
+    out = cli(name, "--help")
+    assert out.returncode == 0, out.stderr
+    assert f"oracle-grasp {name}" in out.stdout
+
+
+def test_agents_take_the_shared_zenoh_flags():
+    for name in ("camera", "reasoner", "arm", "record", "replay"):
+        text = cli(name, "--help").stdout
+        for flag in ("--mode", "--connect", "--listen", "--config", "--prefix"):
+            assert flag in text, (name, flag)
+
+
+def test_usage_and_unknown_command():
+    assert cli().returncode == 2
+    out = cli("fly")
+    assert out.returncode == 2 and "unknown command 'fly'" in out.stderr and "demo" in out.stderr
+
+
+def test_bad_flags_give_one_clear_line():
+    out = cli("reasoner", "--mode", "client")
+    assert out.returncode != 0
+    assert "--connect" in out.stderr and "Traceback" not in out.stderr
