@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import statistics
 import sys
 import time
@@ -17,7 +16,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from shared.cell.client import CellClient, StepTimeout
-from shared.cell.launcher import AgentDied, AgentSpec, Cell
+from shared.cell.launcher import AgentDied, AgentSpec, Cell, interrupt_on_sigterm
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.session import AgentRuntime
@@ -166,17 +165,13 @@ def default_out(command: str) -> Path:
     return Path("out") / f"{command}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def _raise_interrupt(signum, _frame):
-    raise KeyboardInterrupt
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose - 1)  # the agents' own logs go to OUT/logs
     out = args.out or default_out("demo")
     record = None if args.no_record else (args.record or out / "cell.mcap")
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else (lambda s: print(s, flush=True))
-    signal.signal(signal.SIGTERM, _raise_interrupt)  # stop the children on SIGTERM as on Ctrl-C
+    interrupt_on_sigterm()
     try:
         opts = CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
                            realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=out / "logs",

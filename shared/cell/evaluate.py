@@ -12,18 +12,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import time
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 
 from shared.annotations import SceneHint, project_annotations
 from shared.cell import report
 from shared.cell.client import CellClient, StepTimeout
-from shared.cell.demo import CellOptions, add_cell_arguments, cell_specs, default_out, _raise_interrupt
-from shared.cell.launcher import AgentDied, Cell
+from shared.cell.demo import CellOptions, add_cell_arguments, cell_specs, default_out
+from shared.cell.launcher import AgentDied, Cell, interrupt_on_sigterm
 from shared.cell.metrics import axis_error_deg, closest
 from shared.cell.progress import Progress
 from shared.errors import OracleGraspError
@@ -127,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose - 1)
     out = args.out or default_out("eval")
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    interrupt_on_sigterm()
     try:
         opts = CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
                            realtime=args.realtime, camera_rate_hz=args.camera_rate, log_dir=out / "logs",

@@ -43,6 +43,14 @@ class AgentSpec:
     stop_order: int = 0  # lower stops first; the recorder stops last
 
 
+def interrupt_on_sigterm() -> None:
+    """Treat SIGTERM like Ctrl-C, so the agents are stopped on the way out either way."""
+    def handler(signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
