@@ -13,7 +13,8 @@ Pairing convention, in one folder:
 
 The source is a folder (every colour image in it, sorted by name) or one
 colour file. Every pair is read and checked when the source opens, so a bad
-file is reported before anything is published; errors name the file.
+file is reported before anything is published; errors name the file. The
+files themselves are read by :mod:`shared.image_files`, as ``predict`` reads them.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import cv2
 import numpy as np
 
 from camera_agent.errors import SourceError
+from shared import image_files
 from shared.messages import Intrinsics, Pose
 
 COLOUR_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -61,14 +63,16 @@ def load_frames(path: str | Path) -> list[FileFrame]:
 
 def load_pair(colour_path: Path) -> FileFrame:
     """The colour image, its depth and its intrinsics; raises SourceError naming the file at fault."""
-    rgb = read_colour(colour_path)
-    depth_path = find_depth(colour_path)
-    depth = read_depth(depth_path)
-    if depth.shape != rgb.shape[:2]:
-        raise SourceError(f"{depth_path}: depth is {depth.shape[1]}x{depth.shape[0]} but {colour_path.name} "
-                          f"is {rgb.shape[1]}x{rgb.shape[0]}; they must be the same size")
-    intrinsics, pose = read_intrinsics(find_intrinsics(colour_path))
-    return FileFrame(name=colour_path.stem, rgb=rgb, depth_m=depth, intrinsics=intrinsics, T_world_camera=pose)
+    try:
+        rgb = image_files.load_rgb(colour_path)
+        depth_path = find_depth(colour_path)
+        depth = image_files.load_depth(depth_path)
+        image_files.check_same_size(rgb, depth, rgb_path=colour_path.name, depth_path=depth_path)
+        intrinsics, pose = image_files.load_camera(find_intrinsics(colour_path))
+    except image_files.ImageFileError as exc:
+        raise SourceError(str(exc)) from exc
+    return FileFrame(name=colour_path.stem, rgb=rgb, depth_m=depth, intrinsics=intrinsics,
+                     T_world_camera=pose or Pose())
 
 
 def find_depth(colour_path: Path) -> Path:
@@ -89,47 +93,6 @@ def find_intrinsics(colour_path: Path) -> Path:
             return candidate
     raise SourceError(f"{colour_path}: no intrinsics; expected {own.name} or {shared.name} beside it "
                       '({"fx": .., "fy": .., "cx": .., "cy": ..})')
-
-
-def read_colour(path: Path) -> np.ndarray:
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise SourceError(f"{path}: unreadable colour image (not a valid PNG/JPEG)")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-
-def read_depth(path: Path) -> np.ndarray:
-    """Depth in metres (float32); PNG must be 16-bit mm, .npy a 2-D float array in m."""
-    if path.suffix == ".npy":
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except (ValueError, OSError, EOFError) as exc:
-            raise SourceError(f"{path}: unreadable .npy depth ({exc})") from exc
-        if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.floating):
-            raise SourceError(f"{path}: expected an (H, W) float array in metres, got {arr.shape} {arr.dtype}")
-        return np.where(np.isfinite(arr) & (arr > 0), arr, 0).astype(np.float32)
-    mm = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if mm is None:
-        raise SourceError(f"{path}: unreadable depth image (not a valid PNG)")
-    if mm.dtype != np.uint16 or mm.ndim != 2:
-        raise SourceError(f"{path}: expected a single-channel 16-bit PNG in millimetres, got {mm.dtype} "
-                          f"with shape {mm.shape}")
-    return mm.astype(np.float32) * np.float32(0.001)
-
-
-def read_intrinsics(path: Path) -> tuple[Intrinsics, Pose]:
-    try:
-        spec = json.loads(path.read_text())
-        intrinsics = Intrinsics(**{k: float(spec[k]) for k in ("fx", "fy", "cx", "cy")})
-        pose_spec = spec.get("T_world_camera")
-        pose = Pose() if pose_spec is None else Pose(p=tuple(map(float, pose_spec["p"])),
-                                                     q_wxyz=tuple(map(float, pose_spec["q_wxyz"])))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SourceError(f"{path}: unreadable intrinsics JSON ({exc})") from exc
-    except (KeyError, TypeError, ValueError) as exc:
-        raise SourceError(f"{path}: expected {{\"fx\", \"fy\", \"cx\", \"cy\"}} in pixels and optionally "
-                          f"\"T_world_camera\": {{\"p\", \"q_wxyz\"}} ({type(exc).__name__}: {exc})") from exc
-    return intrinsics, pose
 
 
 def write_pair(folder: Path, name: str, rgb: np.ndarray, depth_m: np.ndarray, *, depth_format: str = "png",

@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
-from reasoner_agent.oracles import ORACLE_NAMES
+from reasoner_agent.oracle_flags import KEY_HELP, add_oracle_arguments, add_schedule_arguments, oracle_options
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
 
 PROG = "oracle-grasp reasoner"
-SCHEDULES = ("concurrent", "sequential")
 EPILOG = """\
 examples:
   oracle-grasp reasoner                                   # geometric oracle, every camera, on request
@@ -24,31 +22,15 @@ examples:
 
 keys: frames oracle/camera/*/rgbd, requests oracle/request/*, grasps oracle/grasp/{camera}
 (query oracle/grasp/** for the latest of each camera), overlays oracle/viz/{camera}/grasp (JPEG).
-The API key of openai/ollama is read from the variable named by --api-key-env, else
-ORACLE_API_KEY, else OPENAI_API_KEY; none is needed for local servers.
-"""
+""" + KEY_HELP
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Answer grasp requests with ORACLE-Grasp over Zenoh.",
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    o = p.add_argument_group("oracle")
-    o.add_argument("--oracle", choices=ORACLE_NAMES, default="geometric",
-                   help="who answers the prompts (default: geometric, needs no network or weights; "
-                        "annotation: the simulated scene's ground truth)")
-    o.add_argument("--base-url", metavar="URL",
-                   help="LMM server API root (openai: http://HOST:8000/v1; ollama: http://HOST:11434)")
-    o.add_argument("--model", metavar="NAME", help="model name the server serves (openai, ollama)")
-    o.add_argument("--api-key-env", metavar="VAR", help="environment variable holding the API key")
-    o.add_argument("--script", metavar="FILE.json", help="answers for --oracle scripted (predict --json output)")
-    o.add_argument("--oracle-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="any field of the oracle's config, VALUE as JSON when it parses (repeatable), "
-                        "e.g. read_timeout_s=120 or constrain=\"json_schema\"")
-    o.add_argument("--prompts", metavar="FILE.json", help="replace prompts (keys of reasoner_agent/prompts/default.json)")
+    add_oracle_arguments(p)
     m = p.add_argument_group("method and serving")
-    m.add_argument("--schedule", choices=SCHEDULES, default="concurrent",
-                   help="send a round's picks together (default) or one by one (the paper's order)")
-    m.add_argument("--max-inflight", type=int, default=4, metavar="N", help="GRP requests outstanding at most (4)")
+    add_schedule_arguments(m)
     m.add_argument("--cameras", metavar="A,B", help="serve only these cameras (default: every camera)")
     m.add_argument("--continuous", action="store_true",
                    help="also run on the latest frame whenever idle (grasps with request_id \"\")")
@@ -59,29 +41,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v debug)")
     add_zenoh_arguments(p)
     return p
-
-
-def oracle_options(args: argparse.Namespace) -> dict:
-    """Keyword options for ``make_oracle`` from the flags."""
-    opts: dict = {}
-    for item in args.oracle_option:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise OracleGraspError(f"--oracle-option {item!r}: expected KEY=VALUE")
-        try:
-            opts[key] = json.loads(value)
-        except json.JSONDecodeError:
-            opts[key] = value
-    if args.script:
-        if args.oracle != "scripted":
-            raise OracleGraspError("--script is for --oracle scripted")
-        opts["script"] = args.script
-    for flag, key in (("base_url", "base_url"), ("model", "model"), ("api_key_env", "api_key_env")):
-        if getattr(args, flag):
-            if args.oracle not in ("openai", "ollama"):
-                raise OracleGraspError(f"--{flag.replace('_', '-')} is for --oracle openai or ollama")
-            opts[key] = getattr(args, flag)
-    return opts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,7 +63,7 @@ def _run(args: argparse.Namespace) -> int:
     cameras = tuple(c.strip() for c in (args.cameras or "").split(",") if c.strip())
     config = ReasonerConfig(cameras=cameras, continuous=args.continuous, frame_wait_s=args.frame_wait,
                             overlay=not args.no_overlay, scene_hints=args.oracle == "annotation",
-                            method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_inflight))
+                            method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight))
     prompts = load_prompts(args.prompts)
     settings = settings_from_args(args)
     oracle = make_oracle(args.oracle, **oracle_options(args))

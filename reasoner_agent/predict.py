@@ -14,15 +14,16 @@ import sys
 
 import cv2
 
-from reasoner_agent.images_io import check_same_size, load_depth, load_intrinsics, load_rgb
-from reasoner_agent.method.config import SCHEDULES, MethodConfig
+from reasoner_agent.method.config import DEPTH_MODES, MethodConfig
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.method.result import GraspResult
-from reasoner_agent.oracles import ORACLE_NAMES, make_oracle
+from reasoner_agent.oracle_flags import KEY_HELP, add_oracle_arguments, add_schedule_arguments, oracle_options
+from reasoner_agent.oracles import make_oracle
 from reasoner_agent.oracles.base import OracleError
 from reasoner_agent.overlay import render_overlay
 from reasoner_agent.prompts import load_prompts
 from shared.errors import ConfigError
+from shared.image_files import check_same_size, load_depth, load_intrinsics, load_rgb
 from shared.messages import GraspOptions
 
 PROG = "oracle-grasp predict"
@@ -32,7 +33,7 @@ the size of the RGB image; it needs --intrinsics (JSON with fx, fy, cx, cy in pi
 The angle is the principal axis of the grasp region in the image (x right, y down), in
 [-90, 90) degrees; the fingers close across it. Replay a run: --oracle scripted --script RUN.json
 where RUN.json is the --json output of an earlier run.
-"""
+""" + KEY_HELP
 
 
 class _Parser(argparse.ArgumentParser):
@@ -50,20 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     io.add_argument("--overlay", metavar="OUT.png", help="write the picture of the grasp here")
     io.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     io.add_argument("-v", "--verbose", action="store_true", help="log what the oracle does (retries, replies)")
-    o = p.add_argument_group("oracle")
-    o.add_argument("--oracle", default="geometric", choices=ORACLE_NAMES, help="who answers (default: geometric)")
-    o.add_argument("--base-url", metavar="URL",
-                   help="server API root (openai: http://HOST:8000/v1; ollama: http://HOST:11434)")
-    o.add_argument("--model", metavar="NAME", help="model name the server serves")
-    o.add_argument("--script", metavar="FILE.json",
-                   help="answers for --oracle scripted (e.g. an earlier --json output)")
-    o.add_argument("--oracle-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="any option of the oracle's config (VALUE read as JSON when it parses), repeatable")
-    o.add_argument("--prompts", metavar="FILE.json",
-                   help="replace prompts (keys of reasoner_agent/prompts/default.json)")
+    add_oracle_arguments(p)
     m = p.add_argument_group("method (defaults: the paper's)")
-    m.add_argument("--schedule", default="concurrent", choices=SCHEDULES, help="how a round's picks are sent")
-    m.add_argument("--max-in-flight", type=int, default=4, metavar="N", help="concurrent GRP requests at most")
+    add_schedule_arguments(m)
     m.add_argument("--iterations", type=int, default=6, metavar="K", help="GRP iterations K (6)")
     m.add_argument("--grids", metavar="CxR,...", help="grids to use first, e.g. 3x4,5x6 (columns x rows, 3..9)")
     m.add_argument("--iou-threshold", type=float, default=0.4, metavar="G", help="IoU threshold gamma (0.4)")
@@ -73,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--alpha-min-deg", type=float, default=10.0, help="orientation refinement threshold (10)")
     m.add_argument("--depth-samples", type=int, default=10, metavar="W", help="depth samples w (10)")
     m.add_argument("--r-ee", type=float, default=0.04, metavar="M", help="gripper clearance radius, metres (0.04)")
+    m.add_argument("--depth-mode", choices=DEPTH_MODES, default="layered",
+                   help="circle S_j keeps only depths of its own layer (layered, default) or every depth "
+                        "(literal: the plain minimum of the largest circle)")
     for flag, what in (("early-stop", "early stopping"), ("orientation-refinement", "orientation refinement"),
                        ("depth-refinement", "depth refinement"), ("brief-explanation", "the GRP's EXPLANATION field"),
                        ("scene-context", "the scene context prompt")):
@@ -87,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         inputs = _load_inputs(args)
         options, config, prompts = _method(args), _config(args), load_prompts(args.prompts)
-        oracle = make_oracle(args.oracle, **_oracle_options(args))
+        oracle = make_oracle(args.oracle, **oracle_options(args))
     except (ConfigError, ValueError) as exc:
         return _fail(str(exc), 2)
     try:
@@ -145,27 +138,8 @@ def _method(args) -> GraspOptions:
 
 def _config(args) -> MethodConfig:
     return MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight, seed=args.seed,
-                        alpha_min_deg=args.alpha_min_deg, depth_samples=args.depth_samples, r_ee_m=args.r_ee)
-
-
-def _oracle_options(args) -> dict:
-    opts = {}
-    for item in args.oracle_option:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--oracle-option {item!r}: expected KEY=VALUE")
-        try:
-            opts[key] = json.loads(value)
-        except json.JSONDecodeError:
-            opts[key] = value
-    if args.script:
-        if args.oracle != "scripted":
-            raise ConfigError("--script is for --oracle scripted")
-        opts["script"] = args.script
-    for key in ("base_url", "model"):
-        if getattr(args, key):
-            opts[key] = getattr(args, key)
-    return opts
+                        alpha_min_deg=args.alpha_min_deg, depth_samples=args.depth_samples, r_ee_m=args.r_ee,
+                         depth_mode=args.depth_mode)
 
 
 def summary(result: GraspResult) -> str:

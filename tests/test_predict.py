@@ -92,7 +92,8 @@ def closed_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.parametrize("case", ["missing", "size", "intrinsics", "no_intrinsics", "unreachable", "grids"])
+@pytest.mark.parametrize("case", ["missing", "size", "intrinsics", "no_intrinsics", "unreachable", "grids",
+                                  "not_an_image", "depth_8bit", "intrinsics_key", "flag_for_another_oracle"])
 def test_errors_are_one_clear_line(files, case):
     rgb = ["--rgb", str(files["rgb.png"])]
     args, expect = {
@@ -105,9 +106,35 @@ def test_errors_are_one_clear_line(files, case):
         "unreachable": (rgb + ["--oracle", "openai", "--base-url", f"http://127.0.0.1:{closed_port()}/v1",
                                "--model", "m", "--oracle-option", "max_retries=0"], "could not answer"),
         "grids": (scripted(files, "--grids", "3by4"), "--grids"),
+        "not_an_image": (["--rgb", str(files["k.json"])], "k.json: unreadable"),
+        "depth_8bit": (scripted(files, "--depth", str(files["rgb.png"]), "--intrinsics", str(files["k.json"])),
+                       "16-bit PNG"),
+        "intrinsics_key": (scripted(files, "--depth", str(files["depth.png"]), "--intrinsics",
+                                    str(files["script.json"])), "missing fx, fy, cx, cy"),
+        "flag_for_another_oracle": (rgb + ["--api-key", "sk-x"], "--api-key is for --oracle openai or ollama"),
     }[case]
     out = run(*args)
     assert out.returncode not in (0, 1), out.stdout
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in out.stderr, out.stderr
     assert expect in lines[0] and lines[0].startswith("oracle-grasp predict: ")
+
+
+def test_openai_oracle_end_to_end_with_an_api_key_and_both_schedules(files):
+    from reasoner_agent.oracles.fake_server import FakeLmmServer
+
+    common = ["--rgb", str(files["rgb.png"]), "--depth", str(files["depth.png"]), "--intrinsics",
+              str(files["k.json"]), "--json", "--oracle", "openai", "--model", "fake-vision", "--api-key", "sk-flag"]
+    with FakeLmmServer() as server:
+        runs = {schedule: run(*common, "--base-url", server.base_url, "--schedule", schedule)
+                for schedule in ("sequential", "concurrent")}
+        headers = [r.headers.get("authorization") for r in server.requests]
+    for out in runs.values():
+        assert out.returncode == 0, out.stderr
+    seq, con = (json.loads(runs[s].stdout) for s in ("sequential", "concurrent"))
+    assert FIELDS <= set(seq) and (seq["oracle"], seq["model"]) == ("openai", "fake-vision")
+    assert seq["scene_context"] and seq["queries"] == len(seq["picks"]) > 0
+    assert {"scp", "grp", "total", "oracle_wait", "method"} <= set(seq["timings_s"])
+    assert (seq["pixel"], seq["angle_deg"], seq["depth_m"]) == (con["pixel"], con["angle_deg"], con["depth_m"])
+    assert [p["cell"] for p in seq["picks"]] == [p["cell"] for p in con["picks"]]
+    assert headers and set(headers) == {"Bearer sk-flag"}

@@ -3,6 +3,7 @@ scripted oracle in process or the openai oracle against the loopback LMM server.
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -347,3 +348,76 @@ def test_a_failing_job_is_answered_and_the_agent_goes_on(client_settings, client
         _, after, _ = grasps.wait_for(lambda k, g, _: g.request_id == "after", timeout_s=20)
     assert boom.status == "failed" and "internal error" in boom.error and "ZeroDivisionError" in boom.error
     assert after.status == "ok"
+
+
+# --------------------------------------------------------------------------- order, slow servers, the zenoh CLI
+
+
+def test_requests_are_served_in_arrival_order(client_settings, client_session):
+    grasps = Inbox(client_session, KEYS.grasp("*"), Grasp)
+    ids = [f"r{i}" for i in range(5)]
+    with running_agent(client_settings, ScriptedOracle.aiming_at([HANDLE], delay_s=0.01)) as agent:
+        for cam in ("overhead", "hand"):
+            deliver_frame(client_session, agent, frame_msg(camera=cam))
+        for i, request_id in enumerate(ids):  # alternate cameras: one queue for all, in order
+            put(client_session, KEYS.request(("overhead", "hand")[i % 2]), request_msg(request_id,
+                                                                                     camera=("overhead", "hand")[i % 2]))
+        got = [grasps.wait_for(lambda k, g, _: g.request_id in ids, timeout_s=30)[1] for _ in ids]
+        stopped_early = agent.stopped_early
+    assert [g.request_id for g in got] == ids and all(g.status == "ok" for g in got)
+    assert [g.header.seq for g in got] == sorted(g.header.seq for g in got)
+    assert stopped_early == sum(g.stopped_early for g in got)
+
+
+def test_a_hanging_lmm_server_never_blocks_frame_intake(client_settings, client_session):
+    from reasoner_agent.oracles.fake_server import Fault
+
+    grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
+    with FakeLmmServer() as server:
+        server.script(Fault(status=0, hang_s=60.0))  # the SCP of the first request hangs
+        config = OpenAIConfig(base_url=server.base_url, model="fake-vision", max_retries=0, read_timeout_s=60.0)
+        with OpenAIOracle(config) as oracle, running_agent(client_settings, oracle) as agent:
+            deliver_frame(client_session, agent, frame_msg(seq=1))
+            put(client_session, KEYS.request("overhead"), request_msg("stuck"))
+            assert server.wait_for_requests(1, timeout_s=20)
+            for seq in (2, 3, 4):  # the worker is inside the hanging request; frames still come in
+                deliver_frame(client_session, agent, frame_msg(seq=seq))
+            assert agent.frames.latest("overhead").header.seq == 4 and agent.served == 0
+            server.stop()  # the hang ends with a dropped connection
+            _, grasp, _ = grasps.wait_for(lambda k, g, _: g.request_id == "stuck", timeout_s=30)
+    assert grasp.status == "failed" and (grasp.oracle, grasp.model) == ("openai", "fake-vision")
+    assert "could not answer" in grasp.error
+
+
+def test_zenoh_cli_gets_the_latest_grasp_of_each_camera(client_settings, client_session, zenoh_router):
+    from tests.test_zenoh_cli_plugin import zenoh_cli
+
+    grasps = Inbox(client_session, KEYS.grasp("*"), Grasp)
+    with running_agent(client_settings, ScriptedOracle.aiming_at([HANDLE])) as agent:
+        for cam, request_ids in (("overhead", ("o1", "o2")), ("hand", ("h1",))):
+            deliver_frame(client_session, agent, frame_msg(camera=cam))
+            for request_id in request_ids:
+                put(client_session, KEYS.request(cam), request_msg(request_id, camera=cam))
+                grasps.wait_for(lambda k, g, _, r=request_id: g.request_id == r, timeout_s=20)
+        out = subprocess.run([zenoh_cli(), "--mode", "client", "--connect", zenoh_router.endpoint, "--cfg",
+                              "queries_default_timeout:20000", "get", "-s", "oracle/grasp/**", "--decoder", "msgpack"],
+                             capture_output=True, text=True, timeout=60)
+    records = [json.loads(line) for line in out.stdout.splitlines() if line.strip()]
+    latest = {r["key"]: r["value"]["request_id"] for r in records}
+    assert latest == {KEYS.grasp("overhead"): "o2", KEYS.grasp("hand"): "h1"}, out
+    assert all(r["value"]["schema"] == "oracle.Grasp" and r["value"]["status"] == "ok" for r in records)
+
+
+def test_requests_beyond_max_pending_are_answered_busy(client_settings, client_session):
+    grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
+    ids = [f"b{i}" for i in range(4)]
+    with running_agent(client_settings, ScriptedOracle.aiming_at([HANDLE], delay_s=0.05), max_pending=1) as agent:
+        deliver_frame(client_session, agent, frame_msg())
+        for request_id in ids:
+            put(client_session, KEYS.request("overhead"), request_msg(request_id))
+        got = {g.request_id: g for g in (grasps.wait_for(lambda k, g, _: g.request_id in ids, timeout_s=30)[1]
+                                         for _ in ids)}
+        dropped = agent.dropped_requests
+    assert set(got) == set(ids) and got["b0"].status == "ok"
+    busy = [g for g in got.values() if g.status == "failed"]
+    assert len(busy) == dropped >= 1 and all("busy" in g.error and "max_pending" in g.error for g in busy)

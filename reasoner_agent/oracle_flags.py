@@ -1,0 +1,78 @@
+"""The command-line flags that choose and configure an oracle, the same for
+``oracle-grasp reasoner`` and ``oracle-grasp predict``.
+
+:func:`add_oracle_arguments` declares them on a parser (and
+:func:`add_schedule_arguments` how a round's picks are sent);
+:func:`oracle_options` turns the parsed flags into the keyword options of
+:func:`reasoner_agent.oracles.make_oracle`, raising ConfigError on flags
+that do not fit the chosen oracle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from reasoner_agent.method.config import SCHEDULES
+from reasoner_agent.oracles import ORACLE_NAMES
+from shared.errors import ConfigError
+
+HTTP_ORACLES = ("openai", "ollama")
+# Flags named as the HTTP oracles' config fields they set.
+_HTTP_FLAGS = ("base_url", "model", "api_key", "api_key_env")
+KEY_HELP = ("The API key of openai/ollama is --api-key, else the variable named by --api-key-env, else "
+            "ORACLE_API_KEY, else OPENAI_API_KEY; local servers need none.")
+
+
+def add_oracle_arguments(parser: argparse.ArgumentParser) -> argparse._ArgumentGroup:
+    """The ``oracle`` group: --oracle, --base-url, --model, --api-key(-env), --script, --oracle-option, --prompts."""
+    o = parser.add_argument_group("oracle")
+    o.add_argument("--oracle", choices=ORACLE_NAMES, default="geometric",
+                   help="who answers the prompts (default: geometric, needs no network or weights; "
+                        "annotation: the simulated scene's ground truth)")
+    o.add_argument("--base-url", metavar="URL",
+                   help="LMM server API root (openai: http://HOST:8000/v1; ollama: http://HOST:11434)")
+    o.add_argument("--model", metavar="NAME", help="model name the server serves (openai, ollama)")
+    o.add_argument("--api-key", metavar="KEY",
+                   help="API key sent as a bearer token (prefer --api-key-env: a flag shows in the process list)")
+    o.add_argument("--api-key-env", metavar="VAR", help="environment variable holding the API key")
+    o.add_argument("--script", metavar="FILE.json",
+                   help="answers for --oracle scripted (e.g. the --json output of an earlier predict)")
+    o.add_argument("--oracle-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="any field of the oracle's config, VALUE as JSON when it parses (repeatable), "
+                        "e.g. read_timeout_s=120 or constrain=json_schema")
+    o.add_argument("--prompts", metavar="FILE.json",
+                   help="replace prompts (keys of reasoner_agent/prompts/default.json)")
+    return o
+
+
+def add_schedule_arguments(group: argparse._ArgumentGroup) -> None:
+    """--schedule and --max-in-flight: how the picks of a round go to the oracle."""
+    group.add_argument("--schedule", choices=SCHEDULES, default="concurrent",
+                       help="send a round's picks together (default) or one by one (the paper's order); "
+                            "the same answers give the same grasp")
+    group.add_argument("--max-in-flight", "--max-inflight", dest="max_in_flight", type=int, default=4, metavar="N",
+                       help="GRP requests outstanding at most, concurrent schedule (4)")
+
+
+def oracle_options(args: argparse.Namespace) -> dict:
+    """Keyword options for ``make_oracle(args.oracle, **options)``; raises ConfigError."""
+    opts: dict = {}
+    for item in args.oracle_option:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--oracle-option {item!r}: expected KEY=VALUE")
+        try:
+            opts[key] = json.loads(value)
+        except json.JSONDecodeError:
+            opts[key] = value
+    if args.script:
+        if args.oracle != "scripted":
+            raise ConfigError("--script is for --oracle scripted")
+        opts["script"] = args.script
+    for field in _HTTP_FLAGS:
+        if getattr(args, field):
+            if args.oracle not in HTTP_ORACLES:
+                raise ConfigError(f"--{field.replace('_', '-')} is for --oracle openai or ollama")
+            opts[field] = getattr(args, field)
+    return opts
