@@ -1,6 +1,6 @@
 """Embedded oracles: what they cost and how close they come to the annotations.
 
-    .venv/bin/python bench/bench_oracles.py [--repeats 20] [--objects mug,hammer,...] [--skip-accuracy]
+    .venv/bin/python bench/bench_oracles.py [--repeats 20] [--objects mug,hammer,...] [--scenes 3] [--skip-accuracy]
 
 Prints, side by side in one run:
 
@@ -8,12 +8,17 @@ Prints, side by side in one run:
    frame (RGB, RGB-D), then a GRP on a frame already analysed (a new grid, a
    crop), next to the baseline of no cache (a fresh oracle for every pick);
 2. the method's accuracy on the cell's object library (overhead camera,
-   one seeded scene per object) with the geometric oracle (RGB, RGB-D), the
-   annotation oracle (the method's ceiling; also with its picks spread along
-   the annotated axis, which the method's PCA needs to find an angle) and a
-   baseline that always picks the middle cell: position NRMSE x100 (distance to the nearest annotation
-   over the object's bounding-circle diameter) and orientation MAE (deg),
-   mean ± std, next to the paper's LMM figures (test-set I).
+   ``--scenes`` seeded scenes per object): the annotation oracle (the
+   method's ceiling) with point picks on the annotated centre (its former
+   behaviour) and with its default picks along the annotated part; the
+   geometric oracle (RGB, RGB-D) with its picks along the grasp region's
+   axis and, as the baseline, with the best-share cell every time (its
+   former behaviour); and a baseline that always picks the middle cell.
+   Position NRMSE x100 (distance to the nearest annotation over the
+   object's bounding-circle diameter) and orientation MAE (deg, against that
+   annotation's axis), mean ± std, next to the paper's LMM figures (test-set I);
+3. the same for the default oracles if the orientation round took the
+   finest grids left instead of the coarsest (a question for the method).
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ import numpy as np  # noqa: E402
 from arm_agent.objects import object_names  # noqa: E402
 from arm_agent.truth import camera_frame  # noqa: E402
 from arm_agent.world import World  # noqa: E402
+from reasoner_agent.method.config import MethodConfig  # noqa: E402
+from reasoner_agent.method.grids import grid_schedule  # noqa: E402
 from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
 from reasoner_agent.method.rounds import make_views  # noqa: E402
 from reasoner_agent.method.views import Region, identity_view, make_view  # noqa: E402
@@ -42,6 +49,7 @@ from reasoner_agent.oracles.annotation import AnnotationConfig, AnnotationOracle
 from reasoner_agent.oracles.base import CellAnswer  # noqa: E402
 from reasoner_agent.oracles.geometric import GeometricOracle  # noqa: E402
 from shared.annotations import project_annotations, wrap_half_turn  # noqa: E402
+from shared.messages import GraspOptions  # noqa: E402
 
 PAPER = {"ORACLE-Grasp (LMM, SCP+GRP)": "5.1 ± 4.2 | 19.0 ± 14.8", "baseline prompt (LMM)": "61 ± 50 | -"}
 
@@ -116,11 +124,12 @@ def cost(repeats: int) -> None:
     print("   target: a GRP on an analysed frame costs a few ms")
 
 
-def errors(oracle_factory, scenes, *, with_depth: bool) -> tuple[list[float], list[float]]:
+def errors(oracle_factory, scenes, *, with_depth: bool,
+           options: GraspOptions | None = None) -> tuple[list[float], list[float]]:
     positions, angles = [], []
     for rgb, depth, frame, hint in scenes:
         result = predict_grasp(rgb, oracle=oracle_factory(), depth=depth if with_depth else None,
-                               intrinsics=frame.intrinsics, hint=hint)
+                               intrinsics=frame.intrinsics, hint=hint, options=options)
         gaps = [np.hypot(result.pixel[0] - a.u, result.pixel[1] - a.v) for a in hint.annotations]
         nearest = int(np.argmin(gaps))
         positions.append(100.0 * gaps[nearest] / hint.object_diameter_px)
@@ -129,33 +138,54 @@ def errors(oracle_factory, scenes, *, with_depth: bool) -> tuple[list[float], li
     return positions, angles
 
 
-def accuracy(names: list[str]) -> None:
-    scenes = [render(name, seed) for seed, name in enumerate(names)]
+def accuracy(names: list[str], per_object: int) -> None:
+    # Scene k of object i has seed 100·k + i: the first scenes are those of earlier runs.
+    scenes = [render(name, 100 * k + i) for k in range(per_object) for i, name in enumerate(names)]
     scenes = [s for s in scenes if s[3].annotations]
-    print(f"\n2. accuracy on {len(scenes)} objects of the cell's library (overhead, seeded scenes)")
-    print(f"   {'oracle':42s} {'NRMSE x100':>14s} {'angle MAE (deg)':>16s}")
-    for label, factory, with_depth in [("geometric, RGB", GeometricOracle, False),
-                                       ("geometric, RGB-D", GeometricOracle, True),
-                                       ("annotation (ceiling), RGB-D", AnnotationOracle, True),
-                                       ("annotation, picks spread 0.3 along axis",
-                                        lambda: AnnotationOracle(AnnotationConfig(axis_spread_rel=0.3)), True),
-                                       ("middle cell (baseline), RGB-D", MiddleCell, True)]:
-        pos, ang = errors(factory, scenes, with_depth=with_depth)
-        angle = f"{np.mean(ang):5.1f} ± {np.std(ang):4.1f}" if ang else "-"
-        print(f"   {label:42s} {np.mean(pos):6.1f} ± {np.std(pos):5.1f} {angle:>16s}")
+    print(f"\n2. accuracy on {len(scenes)} scenes ({per_object} per object) of the cell's library (overhead, seeded)")
+    print(f"   {'oracle':50s} {'NRMSE x100':>14s} {'angle MAE (deg)':>16s}")
+    rows = [
+        ("annotation, point picks (former), RGB-D",
+         lambda: AnnotationOracle(AnnotationConfig(part_length_rel=0.0)), True),
+        ("annotation, picks along the part (default), RGB-D", AnnotationOracle, True),
+        ("geometric, best-share cell (former), RGB", lambda: GeometricOracle(picks="best-share"), False),
+        ("geometric, picks along the part (default), RGB", GeometricOracle, False),
+        ("geometric, best-share cell (former), RGB-D", lambda: GeometricOracle(picks="best-share"), True),
+        ("geometric, picks along the part (default), RGB-D", GeometricOracle, True),
+        ("middle cell (baseline), RGB-D", MiddleCell, True),
+    ]
+    for label, factory, with_depth in rows:
+        print_row(label, *errors(factory, scenes, with_depth=with_depth))
     for label, figures in PAPER.items():
-        print(f"   {'paper: ' + label:42s} {figures.split(' | ')[0]:>14s} {figures.split(' | ')[1]:>16s}")
+        print(f"   {'paper: ' + label:50s} {figures.split(' | ')[0]:>14s} {figures.split(' | ')[1]:>16s}")
+    # A question for the method's grid schedule, not for the oracles: the orientation
+    # round takes the schedule's next grids, which restart at the coarsest (3x3, ...).
+    default = GraspOptions()
+    first = grid_schedule(iterations=default.iterations, extra=0, seed=MethodConfig().seed)
+    finest = sorted(((c, r) for c in range(3, 10) for r in range(3, 10) if (c, r) not in first),
+                    key=lambda g: (-g[0] * g[1], g))[: default.early_stop_window]
+    fine = GraspOptions(grids=first + finest)
+    print(f"\n3. what if the orientation round took the finest unused grids {finest} (explicit GraspOptions.grids)")
+    for label, factory, with_depth in (rows[1], rows[5]):
+        print_row(label, *errors(factory, scenes, with_depth=with_depth, options=fine))
+
+
+def print_row(label: str, positions: list[float], angles: list[float]) -> None:
+    angle = f"{np.mean(angles):5.1f} ± {np.std(angles):4.1f}" if angles else "-"
+    print(f"   {label:50s} {np.mean(positions):6.1f} ± {np.std(positions):5.1f} {angle:>16s}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=20, help="timed repeats per cost figure (default 20)")
     parser.add_argument("--objects", default="", help="comma-separated object names (default: the whole library)")
+    parser.add_argument("--scenes", type=int, default=3, help="seeded scenes per object (default 3)")
     parser.add_argument("--skip-accuracy", action="store_true", help="print the cost figures only")
     args = parser.parse_args(argv)
     cost(args.repeats)
     if not args.skip_accuracy:
-        accuracy([n.strip() for n in args.objects.split(",") if n.strip()] or object_names())
+        accuracy([n.strip() for n in args.objects.split(",") if n.strip()] or object_names(),
+                 max(1, args.scenes))
     return 0
 
 

@@ -1,7 +1,8 @@
 """The geometric oracle on images it has never seen: shapes drawn here (a mug,
 a hammer, a pan, a box, a bottle seen from above) on several backgrounds,
 with and without depth, with noise, plus a MuJoCo render with shadows.
-The pick must fall on the handle when there is one, on the object otherwise.
+The pick must fall on the handle when there is one, on the object otherwise,
+and the method fed by it must find the handle's axis.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles import geometric, make_oracle
+from reasoner_agent.oracles.along_part import MIN_SHARE
 from reasoner_agent.oracles.base import GridView, Oracle, PixelAnnotation, SceneHint
 from reasoner_agent.oracles.geometric import GeometricOracle
 from reasoner_agent.oracles.segmentation import SegmentationConfig
@@ -106,7 +109,8 @@ def draw(kind: str, *, bg: str = "uniform", colour=(200, 40, 40), noise: float =
     return Scene(rgb=rgb, depth=d, object_mask=(body | handle) > 0, handle_mask=handle > 0)
 
 
-def grid_view(rgb, depth, cols, rows, *, affine=IDENTITY, size=(W, H), round="initial", hint=None) -> GridView:
+def grid_view(rgb, depth, cols, rows, *, affine=IDENTITY, size=(W, H), round="initial", hint=None,
+              index=0) -> GridView:
     """A GridView as the method builds one: the view warped from the original,
     its cells cut in view pixels and mapped back to original pixels."""
     affine = np.asarray(affine, float)
@@ -118,7 +122,7 @@ def grid_view(rgb, depth, cols, rows, *, affine=IDENTITY, size=(W, H), round="in
                       for r in range(rows) for c in range(cols)])
     back = cv2.invertAffineTransform(affine)
     return GridView(image=raw, raw=raw, depth=d, cols=cols, rows=rows, cells_px=cells @ back[:, :2].T + back[:, 2],
-                    view_from_original=affine, round=round, hint=hint)
+                    view_from_original=affine, round=round, hint=hint, index=index)
 
 
 def turned_crop(cu, cv, side, *, angle=0.0, target=480):
@@ -139,10 +143,11 @@ def overlaps(view: GridView, mask: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def assert_on(view: GridView, cell: int, mask: np.ndarray, *, part: str) -> None:
-    # The chosen cell must hold at least half as much of the part as the best cell does.
+def assert_on(view: GridView, cell: int, mask: np.ndarray, *, part: str, least: float = MIN_SHARE) -> None:
+    # The chosen cell must show a fair share of the part: at least ``least`` of what the best
+    # cell holds (the oracle takes, along the part, any cell with MIN_SHARE of the best's heat).
     counts = overlaps(view, mask)
-    assert counts[cell] >= 0.5 * counts.max(), f"cell {cell} holds {counts[cell]} px of the {part}; best {counts.max()}"
+    assert counts[cell] >= least * counts.max(), f"cell {cell} holds {counts[cell]} px of the {part}; best {counts.max()}"
 
 
 HANDLED = [("mug", "uniform", (200, 40, 40)), ("mug-top", "gradient", (40, 90, 200)),
@@ -153,13 +158,15 @@ HANDLED = [("mug", "uniform", (200, 40, 40)), ("mug-top", "gradient", (40, 90, 2
 @pytest.mark.parametrize("kind,bg,colour", HANDLED, ids=[h[0] for h in HANDLED])
 def test_pick_falls_on_the_handle(kind, bg, colour, with_depth):
     scene = draw(kind, bg=bg, colour=colour, noise=8, depth=with_depth, angle=25)
-    oracle = GeometricOracle()
+    oracle, best = GeometricOracle(), GeometricOracle(picks="best-share")
     assert "handle" in oracle.describe(scene.rgb, prompt="")
-    for cols, rows in GRIDS:
-        view = grid_view(scene.rgb, scene.depth, cols, rows)
+    for index, (cols, rows) in enumerate(GRIDS):
+        view = grid_view(scene.rgb, scene.depth, cols, rows, index=index)
         answer = oracle.pick_cell(view, prompt="")
         assert 0 <= answer.cell < view.n_cells and "handle" in answer.explanation
         assert_on(view, answer.cell, scene.handle_mask, part="handle")
+        # The former choice, still on offer: the cell with the most of the handle every time.
+        assert_on(view, best.pick_cell(view, prompt="").cell, scene.handle_mask, part="handle", least=0.5)
 
 
 @pytest.mark.parametrize("bg", ["uniform", "textured"])
@@ -276,6 +283,41 @@ def render(geoms: str, handle_geoms: tuple[str, ...]) -> tuple[np.ndarray, np.nd
     return rgb, depth, np.isin(seg, [model.geom(n).id for n in handle_geoms])
 
 
+def handle_axis(mask: np.ndarray) -> float:
+    ys, xs = np.nonzero(mask)
+    eigval, eigvec = np.linalg.eigh(np.cov(np.stack([xs, ys]).astype(float)))
+    return float(np.arctan2(eigvec[1, 1], eigvec[0, 1]))
+
+
+def axis_errors_deg(kind: str, *, with_depth: bool, picks: str = "along-part") -> np.ndarray:
+    """|θ − the handle's axis| of the whole method, for ``kind`` turned every 20°."""
+    errors = []
+    for angle in range(-80, 100, 20):
+        scene = draw(kind, bg="gradient", noise=6, depth=with_depth, angle=angle, colour=(150, 60, 40))
+        grasp = predict_grasp(scene.rgb, depth=scene.depth, oracle=GeometricOracle(picks=picks))
+        u, v = (int(round(c)) for c in grasp.pixel)
+        # Within a fine cell's half side: the coarse grids' centres pull the centroid off a thin handle.
+        near = scene.handle_mask[max(v - 20, 0) : v + 21, max(u - 20, 0) : u + 21]
+        assert near.any(), f"grasp off the handle at {angle}°"
+        gap = grasp.angle_rad - handle_axis(scene.handle_mask)
+        errors.append(abs((gap + np.pi / 2) % np.pi - np.pi / 2))
+    return np.degrees(errors)
+
+
+@pytest.mark.parametrize("with_depth", [False, True], ids=["rgb", "rgbd"])
+@pytest.mark.parametrize("kind", ["pan", "hammer"])
+def test_the_method_finds_the_handle_axis(kind, with_depth):
+    # The paper's point: picks spread along an elongated part give its axis to the PCA.
+    errors = axis_errors_deg(kind, with_depth=with_depth)
+    assert errors.mean() < 12.0 and np.median(errors) < 10.0, np.round(errors, 1)
+
+
+def test_best_share_picks_leave_the_axis_to_the_grid():
+    # Every pick on the handle's best cell: the centres' spread is the grid's, not the handle's.
+    best_share = axis_errors_deg("pan", with_depth=False, picks="best-share").mean()
+    assert best_share > 20.0 and best_share > 2.0 * axis_errors_deg("pan", with_depth=False).mean()
+
+
 def test_describe_speaks_of_colour_shape_and_handle_side():
     mug = draw("mug", colour=(200, 40, 40), angle=0)
     sentence = GeometricOracle().describe(mug.rgb, prompt="")
@@ -330,6 +372,9 @@ def test_options_are_checked_and_listed():
     assert oracle.config.work_side_px == 256 and (oracle.name, oracle.model) == ("geometric", "shape-heuristics/1")
     with pytest.raises(ConfigError, match="Available options: .*work_side_px"):
         make_oracle("geometric", wrok_side_px=256)
+    assert make_oracle("geometric", picks="best-share").picks == "best-share"
+    with pytest.raises(ConfigError, match="along-part"):
+        make_oracle("geometric", picks="random")
     with pytest.raises(ConfigError, match="thin_ratio"):
         SegmentationConfig(thin_ratio=2.0)
 

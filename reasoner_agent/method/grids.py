@@ -5,8 +5,9 @@ grids and gradually refined". Here the first min(K, 7) grids take K distinct
 column counts and K distinct row counts (a seeded draw from 3..9), each
 sorted ascending and paired in order, so that both sides refine together and
 no count repeats. Picks beyond those (K > 7, and the m picks of the
-orientation refinement) take the unused (u, v) pairs from coarse to fine
-(fewest cells first, seeded order among equals). Every pair appears once.
+orientation refinement) carry the refinement on: they take the unused (u, v)
+pairs from the fine end (most cells first, seeded order among equals), never
+falling back to coarse grids after fine ones. Every pair appears once.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def grid_schedule(
         raise ValueError(f"grid schedule: {count} grids asked, at most {MAX_GRIDS} distinct pairs exist")
     chosen = list(dict.fromkeys((int(c), int(r)) for c, r in explicit))
     rng = np.random.default_rng(seed)
-    for grid in _first_block(min(iterations, len(SIDES)), rng) + _by_cells(rng):
+    for grid in _first_block(min(iterations, len(SIDES)), rng) + _fine_first(rng):
         if len(chosen) >= count:
             break
         if grid not in chosen:
@@ -47,8 +48,8 @@ def _first_block(k: int, rng: np.random.Generator) -> list[tuple[int, int]]:
     return list(zip(cols, rows))
 
 
-def _by_cells(rng: np.random.Generator) -> list[tuple[int, int]]:
+def _fine_first(rng: np.random.Generator) -> list[tuple[int, int]]:
     pairs = [(c, r) for c in SIDES for r in SIDES]
     ties = rng.permutation(len(pairs))
-    order = sorted(range(len(pairs)), key=lambda i: (pairs[i][0] * pairs[i][1], int(ties[i])))
+    order = sorted(range(len(pairs)), key=lambda i: (-pairs[i][0] * pairs[i][1], int(ties[i])))
     return [pairs[i] for i in order]

@@ -4,13 +4,22 @@ In simulation the cell knows where a person would take the object (the
 object library's grasp annotations, projected into the frame by
 :func:`shared.annotations.project_annotations` into a
 :class:`~shared.annotations.SceneHint`). This oracle picks the cell that
-holds the chosen annotation's centre, so a run with it measures the ceiling
-of the method: what the grids, crops and refinements make of perfect picks.
+shows the annotated part, so a run with it measures the ceiling of the
+method: what the grids, crops and refinements make of perfect picks.
+
+An annotation is a point and an axis, as an annotator clicks a point and
+draws a line; the part around it is taken as a bar along the axis of
+``part_length_rel`` × the object's image diameter (the only size the hint
+carries: annotations hold no length, and pixels no metres without the
+intrinsics) and a quarter of that across. The default 0.5 is the middle of
+the cell's library, whose grasp parts span from 0.3 (a mug's handle) to 0.9
+(a box's side, a remote's body) of their object's diameter. Picks choose among the cells that show the bar the
+way an LMM that sees the part does (:mod:`~reasoner_agent.oracles.along_part`):
+their centres spread along the axis, which the method's PCA reads. With
+``part_length_rel`` 0 every pick is the cell holding the centre itself.
 Optional seeded noise on the centre (pixels, or a fraction of the object's
-image diameter) turns it into a robustness study, and an optional spread
-along the annotated axis gives the method's PCA an axis to find; both are
-drawn from the seed and the view alone, so concurrent and sequential runs
-give the same answers.
+image diameter) turns it into a robustness study; it is drawn from the seed
+and the view alone, so concurrent and sequential runs give the same answers.
 
 It needs the hint: with none it raises OracleError, since it only works in
 simulation, on frames whose scene carries annotations.
@@ -24,8 +33,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from reasoner_agent.oracles.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, OracleError, PixelAnnotation, SceneHint
 from shared.errors import ConfigError
+
+PART_ASPECT = 4.0  # the annotated part's length over its width
 
 NO_HINT = ("the annotation oracle only works in simulation, on frames with the scene's grasp annotations "
            "(a SceneHint from shared.annotations.project_annotations); use the geometric or an LMM oracle otherwise")
@@ -38,10 +50,9 @@ class AnnotationConfig:
     index: int = 0  # 0 = the primary (first) annotation
     noise_px: float = 0.0  # standard deviation of the centre's noise, pixels
     noise_rel: float = 0.0  # ... as a fraction of the object's bounding-circle diameter (added)
-    # Picks spread evenly along the annotated axis, up to this fraction of the object's
-    # diameter either side: a person pointing at different spots of one handle. The
-    # method's PCA needs such a spread to find an axis; 0 aims every pick at the centre.
-    axis_spread_rel: float = 0.0
+    # Length of the annotated part along its axis, of the object's image diameter; picks
+    # choose among the cells that show it. 0: every pick is the cell of the centre.
+    part_length_rel: float = 0.5
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -50,8 +61,9 @@ class AnnotationConfig:
         if not (0.0 <= self.noise_px <= 1e4 and 0.0 <= self.noise_rel <= 10.0):
             raise ConfigError(f"noise_px {self.noise_px}, noise_rel {self.noise_rel}: expected noise_px in "
                               "0..10000 pixels and noise_rel in 0..10 object diameters")
-        if not 0.0 <= self.axis_spread_rel <= 1.0:
-            raise ConfigError(f"axis_spread_rel {self.axis_spread_rel}: expected 0..1 object diameters")
+        if not 0.0 <= self.part_length_rel <= 2.0:
+            raise ConfigError(f"part_length_rel {self.part_length_rel}: expected 0..2 object diameters "
+                              "(0 = every pick on the annotated centre)")
 
 
 class AnnotationOracle:
@@ -76,15 +88,28 @@ class AnnotationOracle:
         return f"A {name}, to be grasped by its {_listed(labels)}."
 
     def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
-        """The cell holding the chosen annotation's centre (with its noise), or the
-        nearest cell when the centre is outside the view. Raises OracleError
-        without a hint, or when the chosen annotation does not exist."""
+        """A cell showing the chosen annotation's part (centre with its noise), or
+        the cell nearest the centre when the part is outside the view. Raises
+        OracleError without a hint, or when the chosen annotation does not exist."""
         target = self._target(view.hint)
         u, v = self._noisy_centre(target, view)
-        cell, inside = nearest_cell(view.cells_px, u, v)
-        where = "lies in this cell" if inside else "lies outside this view; this is the nearest cell"
         label = f" ({target.label})" if target.label else ""
-        explanation = f"The annotated grasp{label} at ({u:.0f}, {v:.0f}) px {where}."
+        length = self.config.part_length_rel * (view.hint.object_diameter_px if view.hint else 0.0)
+        cell, share = None, 0.0
+        if length > 0.0:
+            direction = (float(np.cos(target.angle_rad)), float(np.sin(target.angle_rad)))
+            part = PartAxis(centre=(u, v), direction=direction, length=length)
+            shares = part_shares(view.cells_px, part)
+            centres = np.asarray(view.cells_px, dtype=np.float64).mean(axis=1)
+            cell = choose_cell(centres, shares, part, index=view.index)
+            share = 0.0 if cell is None else float(shares[cell] / shares.sum())
+        if cell is not None:
+            explanation = (f"This cell shows {share:.0%} of the annotated grasp part{label} "
+                           f"around ({u:.0f}, {v:.0f}) px.")
+        else:
+            cell, inside = nearest_cell(view.cells_px, u, v)
+            where = "lies in this cell" if inside else "lies outside this view; this is the nearest cell"
+            explanation = f"The annotated grasp{label} at ({u:.0f}, {v:.0f}) px {where}."
         return CellAnswer(cell=cell, explanation=explanation, raw_reply=f"GRID_CELL: {cell}\nEXPLANATION: {explanation}")
 
     def close(self) -> None:
@@ -101,8 +126,7 @@ class AnnotationOracle:
     def _noisy_centre(self, target: PixelAnnotation, view: GridView) -> tuple[float, float]:
         diameter = view.hint.object_diameter_px if view.hint else 0.0
         sigma = self.config.noise_px + self.config.noise_rel * diameter
-        spread = self.config.axis_spread_rel * diameter
-        if sigma <= 0.0 and spread <= 0.0:
+        if sigma <= 0.0:
             return target.u, target.v
         # One stream per (seed, view): independent of the order the picks are asked in.
         digest = hashlib.sha1(usedforsecurity=False)
@@ -110,9 +134,16 @@ class AnnotationOracle:
         digest.update(np.ascontiguousarray(view.view_from_original, dtype=np.float64).data)
         rng = np.random.default_rng([self.config.seed, int.from_bytes(digest.digest()[:8], "little")])
         du, dv = rng.normal(0.0, 1.0, size=2) * sigma
-        along = rng.uniform(-1.0, 1.0) * spread
-        return (target.u + float(du) + along * float(np.cos(target.angle_rad)),
-                target.v + float(dv) + along * float(np.sin(target.angle_rad)))
+        return target.u + float(du), target.v + float(dv)
+
+
+def part_shares(cells_px: np.ndarray, part: PartAxis) -> np.ndarray:
+    """Area (px²) of the part's bar, PART_ASPECT times longer than wide, inside every cell."""
+    bar = cv2.boxPoints((part.centre, (part.length, max(part.length / PART_ASPECT, 1.0)),
+                         float(np.degrees(np.arctan2(part.direction[1], part.direction[0])))))
+    bar = np.ascontiguousarray(bar, dtype=np.float32)
+    return np.array([cv2.intersectConvexConvex(bar, np.ascontiguousarray(cell, dtype=np.float32))[0]
+                     for cell in np.asarray(cells_px)], dtype=np.float64)
 
 
 def nearest_cell(cells_px: np.ndarray, u: float, v: float) -> tuple[int, bool]:

@@ -3,8 +3,12 @@ cell runs end to end with no network and no weights.
 
 It finds the principal object (:mod:`~reasoner_agent.oracles.segmentation`),
 its handle-like part or the stable centre of its body
-(:mod:`~reasoner_agent.oracles.shape`), and answers a GRP with the cell that
-holds the most of that grasp region.
+(:mod:`~reasoner_agent.oracles.shape`), and answers a GRP with a cell that
+shows that grasp region: by default, as an LMM that sees the part picks,
+one of the cells holding a fair share of it, chosen along its axis with the
+pick's number (:mod:`~reasoner_agent.oracles.along_part`), so the centres of
+a run spread along the part; with ``picks="best-share"``, the cell holding
+the most of it every time.
 
 An image is analysed once. The frame the SCP describes, and every view that
 shows the whole frame, become *sources*; a later view (a crop, a rotation)
@@ -30,6 +34,7 @@ from typing import Generic, TypeVar
 import cv2
 import numpy as np
 
+from reasoner_agent.oracles.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
 from reasoner_agent.oracles.segmentation import SegmentationConfig, resize_to, work_scale, work_size
 from reasoner_agent.oracles.shape import ObjectShape, analyse
@@ -39,6 +44,7 @@ from shared.errors import ConfigError
 MAX_MEAN_GREY_DIFFERENCE = 12.0  # a view and a warped source closer than this show the same frame
 MIN_SHARED_FRACTION = 0.3  # of the view's pixels, for that comparison to count
 PART_ROUNDS = ("crop", "orientation")  # rounds whose views show a part of the frame, or turn it
+PICKS = ("along-part", "best-share")
 
 T = TypeVar("T")
 
@@ -62,6 +68,7 @@ class _ViewHeat:
     work_from_original: np.ndarray
     shape: ObjectShape
     peak: tuple[float, float] | None  # the region's centre in view work pixels (may lie outside); None: no object
+    part: PartAxis | None  # the region's axis in view work pixels
 
 
 class Memo(Generic[T]):
@@ -111,22 +118,25 @@ class GeometricOracle:
     name = "geometric"
     model = "shape-heuristics/1"
 
-    def __init__(self, *, config: SegmentationConfig | None = None, cache_size: int = 16) -> None:
+    def __init__(self, *, config: SegmentationConfig | None = None, cache_size: int = 16,
+                 picks: str = "along-part") -> None:
         if cache_size < 1:
             raise ConfigError(f"cache_size {cache_size}: expected >= 1 analysed images")
-        self.config = config or SegmentationConfig()
+        if picks not in PICKS:
+            raise ConfigError(f"picks {picks!r}: expected one of {list(PICKS)}")
+        self.config, self.picks = config or SegmentationConfig(), picks
         self._sources: Memo[_Source] = Memo(cache_size)
         self._views: Memo[_ViewHeat] = Memo(4 * cache_size)
 
     @classmethod
     def from_options(cls, **options) -> "GeometricOracle":
-        """Flat options (those of SegmentationConfig, plus ``cache_size``), as a registry passes them."""
-        allowed = [f.name for f in fields(SegmentationConfig)] + ["cache_size"]
+        """Flat options (those of SegmentationConfig, plus ``cache_size`` and ``picks``), as a registry passes them."""
+        allowed = [f.name for f in fields(SegmentationConfig)] + ["cache_size", "picks"]
         unknown = sorted(set(options) - set(allowed))
         if unknown:
             raise ConfigError(f"unknown geometric oracle option(s) {unknown}. Available options: {allowed}")
-        cache_size = options.pop("cache_size", 16)
-        return cls(config=SegmentationConfig(**options), cache_size=cache_size)
+        cache_size, picks = options.pop("cache_size", 16), options.pop("picks", "along-part")
+        return cls(config=SegmentationConfig(**options), cache_size=cache_size, picks=picks)
 
     def describe(self, image: np.ndarray, *, prompt: str, hint: SceneHint | None = None) -> str:
         """One sentence on the object of ``image`` (the original RGB frame) from its shape.
@@ -135,7 +145,7 @@ class GeometricOracle:
         return describe_shape(self._source(image, None, np.array([[1.0, 0, 0], [0, 1.0, 0]])).shape)
 
     def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
-        """The cell of ``view`` that holds the most of the grasp region.
+        """A cell of ``view`` that shows the grasp region (see the module docstring).
         Raises ValueError when ``view.raw`` is not (H, W, 3) uint8."""
         started = time.perf_counter()
         _check_rgb(view.raw, "view.raw")
@@ -145,7 +155,8 @@ class GeometricOracle:
         scores = _cell_scores(found.heat, cells)
         in_view = found.peak is not None and float(scores.sum()) > 1e-3
         if in_view:
-            cell = int(np.argmax(scores))  # the first of equal scores: deterministic
+            part = found.part if self.picks == "along-part" else None
+            cell = choose_cell(cells.mean(axis=1), scores, part, index=view.index)
             share = float(scores[cell] / scores.sum())
         else:  # nothing of the region in view: the cell towards it, or the middle
             target = found.peak or ((found.heat.shape[1] - 1) / 2.0, (found.heat.shape[0] - 1) / 2.0)
@@ -210,12 +221,13 @@ def _warped(source: _Source, view_from_source: np.ndarray, work_from_original: n
     heat_source = source.shape.heat
     heat = cv2.warpAffine(heat_source, view_from_source, (size_hw[1], size_hw[0]), flags=cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    peak = None
+    peak = part = None
     if source.shape.found:
         ys, xs = np.mgrid[0 : heat_source.shape[0], 0 : heat_source.shape[1]]
         centre = np.array([(xs * heat_source).sum(), (ys * heat_source).sum(), 1.0])
         peak = (float(view_from_source[0] @ centre), float(view_from_source[1] @ centre))
-    return _ViewHeat(heat=heat, work_from_original=work_from_original, shape=source.shape, peak=peak)
+        part = source.shape.part.mapped(view_from_source) if source.shape.part is not None else None
+    return _ViewHeat(heat=heat, work_from_original=work_from_original, shape=source.shape, peak=peak, part=part)
 
 
 def _digest(rgb: np.ndarray, depth: np.ndarray | None, view_from_original: np.ndarray) -> bytes:

@@ -10,6 +10,12 @@ wins. The grasp region is then a heat map over the image (work resolution):
 on the handle, peaked at its middle and away from the body; with depth, a
 thin bar standing over the body (a kettle's arched handle) comes first; without a handle,
 on the body's interior around its centroid, the most stable place to hold.
+The grasp region also has an axis (:class:`~reasoner_agent.oracles.along_part.PartAxis`):
+through the heat's centre, along the principal axis of the handle, or of the
+whole object when there is none, as long as that part is. A part joined to the
+body along its own long side (a cap or a knob that the opening cut across)
+is no bar to wrap the fingers round: it is taken along the way it reaches
+out of the body, as a hand takes a cap.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from reasoner_agent.oracles.along_part import PartAxis
 from reasoner_agent.oracles.segmentation import SegmentationConfig, find_object, resize_to, work_scale
 
 MIN_BODY_RADIUS_PX = 2.0  # below this (work pixels) an object is too small to have parts
@@ -32,6 +39,8 @@ TOP_BAND_M = 0.01
 MAX_TOP_FRACTION = 0.4
 MIN_OVER_BODY = 0.7  # of the bar's pixels over the thick body
 MIN_RISE = 0.25  # of the object's height, between the bar's top and the body's median height
+# A part touching the body over more than this fraction of its own length is joined along its side.
+MAX_SIDE_CONTACT = 0.6
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -68,6 +77,7 @@ class ObjectShape:
     image_frac: float = 0.0
     colour_rgb: tuple[int, int, int] = (0, 0, 0)
     height_m: float = 0.0  # top above the table (depth only)
+    part: PartAxis | None = None  # the grasp region's axis, work pixels
 
     @property
     def found(self) -> bool:
@@ -99,7 +109,7 @@ def analyse(rgb: np.ndarray, depth: np.ndarray | None, config: SegmentationConfi
     heat = _handle_heat(handle, to_body) if handle is not None else _body_heat(mask, dt)
     heat = heat / max(float(heat.sum()), 1e-12)
     return ObjectShape(scale=scale, heat=heat.astype(np.float32), source=found.source, mask=mask,
-                       handle=handle, height_m=found.height_m,
+                       handle=handle, height_m=found.height_m, part=_grasp_axis(heat, mask, handle, to_body),
                        colour_rgb=tuple(int(c) for c in np.median(small[mask], axis=0)),
                        image_frac=float(mask.mean()), **_outline(mask))
 
@@ -200,6 +210,33 @@ def _body_heat(mask: np.ndarray, dt: np.ndarray) -> np.ndarray:
     sigma = max(0.3 * np.sqrt(mask.sum()), 1.0)
     interior = np.sqrt(dt / max(float(dt.max()), 1e-6))
     return mask * _gaussian(mask.shape, (float(xs.mean()), float(ys.mean())), sigma) * interior
+
+
+def _grasp_axis(heat: np.ndarray, mask: np.ndarray, handle: Part | None, to_body: np.ndarray) -> PartAxis | None:
+    """The grasp region's axis: through the heat's centre (where picks gather), along the
+    region's principal axis (a handle joined along its side: the way it reaches out), as
+    long as the region is along it; None for a region of no extent."""
+    ys, xs = np.nonzero(handle.mask if handle is not None else mask)
+    if len(xs) < 2:
+        return None
+    points = np.stack([xs, ys], axis=1).astype(np.float64)
+    centred = points - points.mean(axis=0)
+    eigval, eigvec = np.linalg.eigh(np.cov(centred.T))
+    direction = eigvec[:, 1]
+    # The pixels next to the body trace the joint: about as long as the part when joined along its side.
+    contact = float((to_body[handle.mask] <= 1.5).sum()) if handle is not None else 0.0
+    if handle is not None and contact > MAX_SIDE_CONTACT * np.sqrt(12.0 * max(float(eigval[1]), 0.0)):
+        body_ys, body_xs = np.nonzero(mask)
+        reach = points.mean(axis=0) - (body_xs.mean(), body_ys.mean())
+        if np.linalg.norm(reach) > 0.0:
+            direction = reach / np.linalg.norm(reach)
+    hy, hx = np.mgrid[0 : heat.shape[0], 0 : heat.shape[1]]
+    total = max(float(heat.sum()), 1e-12)
+    centre = (float((hx * heat).sum() / total), float((hy * heat).sum() / total))
+    # A uniform bar of length L has variance L²/12 along it.
+    spread = float(np.mean((centred @ direction) ** 2))
+    return PartAxis(centre=centre, direction=(float(direction[0]), float(direction[1])),
+                    length=float(np.sqrt(12.0 * spread)))
 
 
 def _outline(mask: np.ndarray) -> dict:
