@@ -8,12 +8,14 @@ Prints, each figure beside its baseline or target:
    of the fake world (shadows off, the default, and on), target >= 10 Hz;
 2. the encodings at 640x480 of a rendered frame, clean and with a real
    sensor's noise: bytes per frame, MB/s at 30 Hz, encode and decode CPU
-   time per image;
+   time per image and as a share of one core at 30 Hz;
 3. camera -> subscriber on loopback (peer to peer, two processes): one-way
-   latency (median, p90) and sustained rate of the real camera agent
-   following a moving fake world at --rate 30, next to a raw Zenoh put of
-   the same number of bytes at the same rate (targets: median <= 5 ms,
-   >= 30 Hz, <= 1.3x the raw put);
+   latency (median, p90), sustained rate and frames lost of the real camera
+   agent following a moving fake world at --rate 30, next to a raw Zenoh put
+   of the same number of bytes at the same rate (targets: median <= 5 ms,
+   >= 30 Hz, <= 1.3x the raw put); then throughput: the camera agent
+   republishing one frame (files source, --loop --rate 1000) next to raw
+   puts offered at 1000 Hz;
 4. camera RSS with a subscriber that never reads (it must stay flat).
 
 Figures measured on the 2-core development machine (shared with other jobs,
@@ -147,13 +149,15 @@ def stop(proc: subprocess.Popen) -> None:
 
 
 class Receiver:
-    """Counts samples and one-way latencies (receive wall time minus the sender's stamp)."""
+    """Counts samples, frames lost (gaps in the sender's sequence) and one-way
+    latencies (receive wall time minus the sender's stamp)."""
 
     def __init__(self, stamp_of) -> None:
-        self._stamp_of = stamp_of
+        self._stamp_of = stamp_of  # payload -> (sent wall ns, sequence number)
         self._lock = threading.Lock()
         self.latencies_ms: list[float] = []
         self.arrival_ms: list[float] = []  # before decoding
+        self.seqs: list[int] = []
         self.first = self.last = None
         self.recording = False
         self.started = threading.Event()
@@ -161,7 +165,7 @@ class Receiver:
     def __call__(self, sample: zenoh.Sample) -> None:
         payload = sample.payload.to_bytes()
         arrived = time.time_ns()
-        sent_ns = self._stamp_of(payload)  # decodes a frame, like a real subscriber does
+        sent_ns, seq = self._stamp_of(payload)  # decodes a frame, like a real subscriber does
         now = time.time_ns()
         self.started.set()
         if not self.recording:
@@ -169,17 +173,28 @@ class Receiver:
         with self._lock:
             self.latencies_ms.append((now - sent_ns) / 1e6)
             self.arrival_ms.append((arrived - sent_ns) / 1e6)
+            self.seqs.append(seq)
             self.first = self.first or time.monotonic()
             self.last = time.monotonic()
 
-    def summary(self) -> tuple[float, float, float, int, float]:
-        """(median ms, p90 ms, rate Hz, samples, median ms before decoding)."""
+    def summary(self) -> tuple[float, float, float, int, int, float]:
+        """(median ms, p90 ms, rate Hz, samples, lost, median ms before decoding)."""
         with self._lock:
             lat = np.array(self.latencies_ms)
             n = len(lat)
             rate = (n - 1) / (self.last - self.first) if n > 1 else 0.0
             arrival = float(np.median(self.arrival_ms))
-        return float(np.median(lat)), float(np.percentile(lat, 90)), rate, n, arrival
+            lost = int(np.clip(np.diff(self.seqs) - 1, 0, None).sum()) if n > 1 else 0
+        return float(np.median(lat)), float(np.percentile(lat, 90)), rate, n, lost, arrival
+
+
+def frame_stamp(payload: bytes) -> tuple[int, int]:
+    header = codec.decode(payload, RgbdFrame).header
+    return header.wall_ns, header.seq
+
+
+def raw_stamp(payload: bytes) -> tuple[int, int]:
+    return struct.unpack_from("<qq", payload)
 
 
 def rss_mb(pid: int) -> float:
@@ -202,37 +217,83 @@ def measure(session: zenoh.Session, key: str, receiver: Receiver, seconds: float
     return receiver.summary()
 
 
-def transport(seconds: float) -> None:
-    cam_port, raw_port = free_port(), free_port()
-    cam_ep, raw_ep = f"tcp/127.0.0.1:{cam_port}", f"tcp/127.0.0.1:{raw_port}"
+def camera_runs(seconds: float, files_dir: Path) -> tuple[tuple, tuple, int, tuple]:
+    """The camera agent: paced at 30 Hz from a moving fake world, then one frame republished at 1000 Hz.
+
+    Returns (paced figures, unpaced figures, bytes per frame, RSS with a stalled subscriber).
+    """
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     camera = spawn(["-m", "camera_agent", "--source", "mujoco", "--world", "bench", "--camera", "overhead",
-                    "--rate", "30", "--listen", cam_ep])
+                    "--rate", "30", "--listen", endpoint])
     world = spawn(["-m", "camera_agent.fake_world", "--world", "bench", "--rate", "60", "--speed", "0.01",
-                   "--lift", "0.5", "--connect", cam_ep])
-    session = open_session(ZenohSettings(mode="peer", connect=(cam_ep,)))
+                   "--lift", "0.5", "--connect", endpoint])
+    frame_key = Keys().camera_rgbd("overhead")
+    session = open_session(ZenohSettings(mode="peer", connect=(endpoint,)))
     try:
-        frame_key = Keys().camera_rgbd("overhead")
-        cam = measure(session, frame_key, Receiver(lambda p: codec.decode(p, RgbdFrame).header.wall_ns), seconds)
+        paced = measure(session, frame_key, Receiver(frame_stamp), seconds)
         frame_bytes = _one_frame_size(session, frame_key)
-        rss = stalled_subscriber_rss(cam_ep, camera.pid, frame_key, seconds)
+        rss = stalled_subscriber_rss(endpoint, camera.pid, frame_key, seconds)
     finally:
         session.close()
         stop(world)
         stop(camera)
-    raw_proc = spawn([__file__, "--raw-publisher", raw_ep, str(frame_bytes), "30"])
-    session = open_session(ZenohSettings(mode="peer", connect=(raw_ep,)))
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    files = spawn(["-m", "camera_agent", "--source", "files", str(files_dir), "--loop", "--rate", "1000",
+                   "--camera", "overhead", "--listen", endpoint])
+    session = open_session(ZenohSettings(mode="peer", connect=(endpoint,)))
     try:
-        raw = measure(session, RAW_KEY, Receiver(lambda p: struct.unpack_from("<q", p)[0]), seconds)
+        unpaced = measure(session, frame_key, Receiver(frame_stamp), seconds)
+    finally:
+        session.close()
+        stop(files)
+    return paced, unpaced, frame_bytes, rss
+
+
+def raw_run(frame_bytes: int, rate_hz: float, seconds: float) -> tuple:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    raw_proc = spawn([__file__, "--raw-publisher", endpoint, str(frame_bytes), str(rate_hz)])
+    session = open_session(ZenohSettings(mode="peer", connect=(endpoint,)))
+    try:
+        return measure(session, RAW_KEY, Receiver(raw_stamp), seconds)
     finally:
         session.close()
         stop(raw_proc)
+
+
+def write_frame_files(folder: Path, view) -> Path:
+    """One rendered view in the files source's convention: NAME.png, NAME_depth.npy, intrinsics.json."""
+    import json
+
+    import cv2
+
+    folder.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(folder / "frame.png"), cv2.cvtColor(view.rgb, cv2.COLOR_RGB2BGR))
+    np.save(folder / "frame_depth.npy", view.depth_m)
+    intr = view.intrinsics
+    (folder / "intrinsics.json").write_text(json.dumps({"fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy}))
+    return folder
+
+
+def transport(seconds: float, view) -> None:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        paced, unpaced, frame_bytes, rss = camera_runs(seconds, write_frame_files(Path(tmp), view))
+    raw_paced = raw_run(frame_bytes, 30.0, seconds)
+    raw_unpaced = raw_run(frame_bytes, 1000.0, seconds)
     print(f"\n3. frames over Zenoh, loopback, peer to peer, {frame_bytes / 1e6:.2f} MB per frame, "
           f"{seconds:.0f} s each")
-    print(f"   {'':30} {'median ms':>10} {'p90 ms':>8} {'rate Hz':>8} {'frames':>7} {'undecoded ms':>13}")
-    for name, row in (("camera agent -> subscriber", cam), ("raw put of the same bytes", raw)):
-        print(f"   {name:30} {row[0]:10.2f} {row[1]:8.2f} {row[2]:8.1f} {row[3]:7d} {row[4]:13.2f}")
-    print("   (latency: sender's stamp to the decoded frame; 'undecoded': to the bytes, before msgpack decoding)")
-    print(f"   latency ratio camera / raw: {cam[0] / raw[0]:.2f}x (target <= 1.3x; median <= 5 ms; >= 30 Hz)")
+    print(f"   {'':44} {'median ms':>10} {'p90 ms':>8} {'rate Hz':>8} {'frames':>7} {'lost':>5} "
+          f"{'undecoded ms':>13}")
+    for name, row in (("camera agent at --rate 30 -> subscriber", paced), ("raw put of the same bytes at 30 Hz", raw_paced),
+                      ("camera agent republishing at --rate 1000", unpaced),
+                      ("raw put of the same bytes offered at 1000 Hz", raw_unpaced)):
+        print(f"   {name:44} {row[0]:10.2f} {row[1]:8.2f} {row[2]:8.1f} {row[3]:7d} {row[4]:5d} {row[5]:13.2f}")
+    print("   (latency: sender's stamp to the decoded frame; 'undecoded': to the bytes, before msgpack decoding;")
+    print("    lost: gaps in the sender's sequence; at 1000 Hz offered the link saturates and the rate is the throughput)")
+    print(f"   latency ratio camera / raw at 30 Hz: {paced[0] / raw_paced[0]:.2f}x "
+          f"(target <= 1.3x; median <= 5 ms; >= 30 Hz)")
+    print(f"   throughput camera / raw: {unpaced[2]:.0f} / {raw_unpaced[2]:.0f} frames/s")
     print(f"\n4. camera RSS with a subscriber that never reads: {rss[0]:.0f} MB -> {rss[1]:.0f} MB "
           f"over {seconds:.0f} s (max {rss[2]:.0f} MB); frames still delivered to a reader: {rss[3]}")
 
@@ -270,14 +331,15 @@ def stalled_subscriber_rss(endpoint: str, pid: int, key: str, seconds: float) ->
 
 
 def raw_publisher(endpoint: str, size: int, rate_hz: float) -> None:
-    """Puts ``size`` bytes at ``rate_hz``, the send time in the first 8 bytes, like the camera's publisher."""
+    """Puts ``size`` bytes at ``rate_hz``, the send time and a sequence number in the first 16 bytes."""
     session = open_session(ZenohSettings(mode="peer", listen=(endpoint,)))
     pub = session.declare_publisher(RAW_KEY, congestion_control=zenoh.CongestionControl.DROP, express=True)
     payload = bytearray(size)
     try:
-        period, next_t = 1.0 / rate_hz, time.monotonic()
+        period, next_t, seq = 1.0 / rate_hz, time.monotonic(), 0
         while True:
-            struct.pack_into("<q", payload, 0, time.time_ns())
+            seq += 1
+            struct.pack_into("<qq", payload, 0, time.time_ns(), seq)
             pub.put(bytes(payload))
             next_t = max(next_t + period, time.monotonic())
             time.sleep(max(0.0, next_t - time.monotonic()))
@@ -316,11 +378,14 @@ def main() -> int:
     for label, (rgb, depth) in ((f"{name}, clean render", (view.rgb, view.depth_m)),
                                 (f"{name}, with sensor noise", with_sensor_noise(view.rgb, view.depth_m))):
         print(f"\n2. encodings at {W}x{H}, per image: {label}")
-        print(f"   {'encoding':28} {'bytes':>9} {'MB/s @30Hz':>11} {'encode ms':>10} {'decode ms':>10}")
+        print(f"   {'encoding':28} {'bytes':>9} {'MB/s @30Hz':>11} {'encode ms':>10} {'decode ms':>10} "
+              f"{'core @30Hz: encode':>19} {'decode':>7}")
         for row_name, nbytes, mbs, enc_ms, dec_ms in encoding_rows(rgb, depth, reps=args.reps):
-            print(f"   {row_name:28} {nbytes:9d} {mbs:11.1f} {enc_ms:10.2f} {dec_ms:10.2f}")
+            # ms per image x 30 images per second = ms of CPU per second; / 10 = percent of one core
+            print(f"   {row_name:28} {nbytes:9d} {mbs:11.1f} {enc_ms:10.2f} {dec_ms:10.2f} "
+                  f"{enc_ms * 3:18.1f}% {dec_ms * 3:6.1f}%")
     if not args.skip_transport:
-        transport(args.seconds)
+        transport(args.seconds, view)
     return 0
 
 

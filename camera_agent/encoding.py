@@ -2,25 +2,27 @@
 
 Measured by ``bench/bench_camera.py`` at 640x480 on the 2-core development
 machine (arm cell scene, overhead camera; "noisy" adds a real sensor's noise,
-sigma 2 grey levels and 1 mm, which is what real frames look like to a codec):
+sigma 2 grey levels and 1 mm, which is what real frames look like to a codec).
+Bandwidth and CPU are at 30 Hz; CPU is the share of one core spent encoding
+(camera) and decoding (each subscriber); "clean / noisy":
 
-======================  ==============  ==============  =========  =========
-encoding                bytes (clean)   bytes (noisy)   encode ms  decode ms
-======================  ==============  ==============  =========  =========
-rgb8                    921 600         921 600         0.05       0.00
-png, zlib level 1       34 225          485 975         5–18       2–7
-jpeg q90                9 061           24 435          0.6–0.8    0.8–1.0
-depth_f32_m             1 228 800       1 228 800       0.45       0.07
-depth_u16_mm            614 400         614 400         0.65       0.09
-png_depth_u16_mm, l. 1  5 139           166 591         3.7–9.8    0.7–3.0
-======================  ==============  ==============  =========  =========
+======================  ==================  ============  ============  ============
+encoding                bytes per image     MB/s @30 Hz   encode CPU    decode CPU
+======================  ==================  ============  ============  ============
+rgb8                    921 600             27.6          < 0.5 %       < 0.3 %
+png, zlib level 1       42 517 / 486 478    1.3 / 14.6    18 / 54 %     7 / 20 %
+jpeg q90                9 502 / 24 530      0.3 / 0.7     2 / 2.3 %     2.5 / 3.2 %
+depth_f32_m             1 228 800           36.9          2 %           0.2 %
+depth_u16_mm            614 400             18.4          2.4 %         0.3 %
+png_depth_u16_mm, l. 1  5 139 / 166 591     0.2 / 5.0     12 / 29 %     2.3 / 9 %
+======================  ==================  ============  ============  ============
 
-At 30 Hz raw colour + float depth is 2.15 MB per frame, 65 MB/s: free in CPU,
-fine on loopback and wired Gigabit, and exact. JPEG colour + 16-bit PNG depth
-is 10–190 kB per frame (0.4–6 MB/s) for 1–10 ms of CPU per frame: the choice
-for Wi-Fi, remote machines or long recordings. PNG colour costs more CPU than
-it saves once there is sensor noise. The default is raw: the cell's agents
-usually share a machine or a switch, and raw depth is lossless.
+At 30 Hz raw colour + float depth is 2.15 MB per frame, 65 MB/s: almost free
+in CPU, fine on loopback and wired Gigabit, and exact. JPEG colour + 16-bit
+PNG depth is 15–190 kB per frame (0.4–6 MB/s) for 14–31 % of a core: the
+choice for Wi-Fi, remote machines or long recordings. PNG colour costs more
+CPU than it saves once there is sensor noise. The default is raw: the cell's
+agents usually share a machine or a switch, and raw depth is lossless.
 """
 
 from __future__ import annotations

@@ -12,6 +12,7 @@ Every message starts with a :class:`Header`. Encode/decode with
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -64,8 +65,9 @@ class Pose:
     q_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        _require(all(np.isfinite(self.p)), "p", "finite numbers")
-        norm = float(np.linalg.norm(self.q_wxyz))
+        # math on the few numbers: numpy costs ~10 µs per call here, on every frame and state decoded.
+        _require(all(math.isfinite(x) for x in self.p), "p", "finite numbers")
+        norm = math.sqrt(sum(x * x for x in self.q_wxyz))
         _require(abs(norm - 1.0) < 1e-3, "q_wxyz", f"a unit quaternion (norm {norm:.4f})")
 
 
@@ -80,7 +82,7 @@ class Intrinsics:
 
     def __post_init__(self) -> None:
         _require(self.fx > 0 and self.fy > 0, "fx", "positive focal lengths fx, fy")
-        _require(all(np.isfinite((self.cx, self.cy))), "cx", "finite principal point")
+        _require(math.isfinite(self.cx) and math.isfinite(self.cy), "cx", "finite principal point")
 
 
 @dataclass(frozen=True, kw_only=True)
