@@ -42,6 +42,7 @@ from shared.images import decode_depth_m, decode_rgb
 from shared.messages import Grasp, GraspRequest, RgbdFrame
 
 OVERLAY_ENCODING = "image/jpeg"
+MAX_REFUSED = 1024
 # What a job makes: the Grasp, and the image and result its overlay is drawn from (None: no overlay).
 Outcome = tuple[Grasp, "np.ndarray | None", "GraspResult | None"]
 
@@ -51,7 +52,7 @@ class ReasonerConfig:
     """How the agent serves. ``cameras`` empty = every camera on the bus.
     ``frame_wait_s``: how long a request waits for its frame (a sooner
     deadline cuts it). ``max_pending``: requests queued at most; more are
-    answered failed at once. ``scene_hints``: project the simulated
+    answered failed (when the job in progress ends). ``scene_hints``: project the simulated
     object's annotations into each frame (the annotation oracle only)."""
 
     cameras: tuple[str, ...] = ()
@@ -79,6 +80,19 @@ class ReasonerConfig:
 class _Pending:
     request: GraspRequest
     received_s: float  # monotonic
+    deadline_ns: int = 0  # wall clock here; 0 = none
+
+
+def local_deadline_ns(request: GraspRequest, *, received_wall_ns: int) -> int:
+    """The request's deadline on this machine's wall clock: the budget it was
+    given (deadline minus its header's wall time) counted from its arrival.
+    A replayed request (old wall times) so gets the budget it had live, and
+    the requester's clock need not agree with this one. 0 = none."""
+    if not request.deadline_wall_ns:
+        return 0
+    if request.header.wall_ns <= 0:
+        return request.deadline_wall_ns  # no time of making: the deadline as it stands
+    return received_wall_ns + (request.deadline_wall_ns - request.header.wall_ns)
 
 
 class ReasonerAgent:
@@ -95,8 +109,12 @@ class ReasonerAgent:
         self.hints = SceneHints(rt) if self.config.scene_hints else None
         self.log = rt.log
         self.served = 0
+        self.stopped_early = 0  # grasps whose run stopped early (the paper reports 89 %)
         self.dropped_requests = 0
         self._pending: deque[_Pending] = deque()
+        # Requests refused for a full queue, answered by the worker (never from a Zenoh callback);
+        # beyond MAX_REFUSED of them (a flood) the oldest go unanswered, logged and counted.
+        self._refused: deque[GraspRequest] = deque(maxlen=MAX_REFUSED)
         self._wake = threading.Condition()
         self._latest: dict[str, tuple[str, bytes]] = {}  # camera -> (key, encoded Grasp)
         self._latest_lock = threading.Lock()
@@ -130,6 +148,8 @@ class ReasonerAgent:
         self.frames.wake()
         if self._worker is not None:
             self._worker.join(timeout_s)
+        self.log.info("reasoner: served %d grasps, %d stopped early, %d requests dropped",
+                      self.served, self.stopped_early, self.dropped_requests)
 
     def __enter__(self) -> "ReasonerAgent":
         self.start()
@@ -157,10 +177,13 @@ class ReasonerAgent:
         with self._wake:
             if len(self._pending) >= self.config.max_pending:
                 self.dropped_requests += 1
-                self.log.warning("reasoner: %d requests pending; dropping %s from %s",
+                self.log.warning("reasoner: %d requests pending; refusing %r from %s",
                                  len(self._pending), request.request_id, key)
+                self._refused.append(request)
+                self._wake.notify_all()
                 return
-            self._pending.append(_Pending(request=request, received_s=time.monotonic()))
+            self._pending.append(_Pending(request=request, received_s=time.monotonic(),
+                                          deadline_ns=local_deadline_ns(request, received_wall_ns=time.time_ns())))
             self._wake.notify_all()
 
     def _on_query(self, query: zenoh.Query) -> None:
@@ -174,6 +197,7 @@ class ReasonerAgent:
 
     def _work(self) -> None:
         while not self.rt.stop.is_set():
+            self._answer_refused()
             item, frame = self._next_job()
             if item is None and frame is None:
                 continue
@@ -193,11 +217,26 @@ class ReasonerAgent:
             except zenoh.ZError as exc:
                 self.log.error("reasoner: could not publish grasp %r: %s", out[0].request_id, exc)
 
+    def _answer_refused(self) -> None:
+        while True:
+            with self._wake:
+                if not self._refused:
+                    return
+                req = self._refused.popleft()
+            error = (f"the reasoner is busy: {self.config.max_pending} requests were already pending "
+                     "(max_pending); ask again later")
+            try:
+                self._publish(*self._fail(req, error, {}))
+            except zenoh.ZError as exc:
+                self.log.error("reasoner: could not publish refusal %r: %s", req.request_id, exc)
+
     def _next_job(self) -> tuple[_Pending | None, RgbdFrame | None]:
-        """A pending request first; in continuous mode, else the latest unseen frame."""
+        """A pending request first; in continuous mode, else the latest unseen frame (None, None: nothing yet)."""
         with self._wake:
-            self._wake.wait_for(lambda: self.rt.stop.is_set() or self._pending or self._unseen() is not None,
-                                timeout=1.0)
+            self._wake.wait_for(lambda: self.rt.stop.is_set() or self._pending or self._refused
+                                or self._unseen() is not None, timeout=1.0)
+            if self._refused:
+                return None, None
             if self._pending:
                 return self._pending.popleft(), None
         return None, self._unseen()
@@ -214,13 +253,14 @@ class ReasonerAgent:
     def _serve(self, item: _Pending) -> Outcome:
         req = item.request
         queued_s = time.monotonic() - item.received_s
-        if req.deadline_wall_ns and time.time_ns() > req.deadline_wall_ns:
-            late_s = (time.time_ns() - req.deadline_wall_ns) / 1e9
+        deadline_ns = item.deadline_ns
+        if deadline_ns and time.time_ns() > deadline_ns:
+            late_s = (time.time_ns() - deadline_ns) / 1e9
             return self._fail(req, f"deadline passed {late_s:.2f} s before the request could be served "
                                    f"(it waited {queued_s:.2f} s behind other requests)", {"queue": queued_s})
         wait_s = self.config.frame_wait_s
-        if req.deadline_wall_ns:
-            wait_s = min(wait_s, (req.deadline_wall_ns - time.time_ns()) / 1e9)
+        if deadline_ns:
+            wait_s = min(wait_s, (deadline_ns - time.time_ns()) / 1e9)
         t0 = time.monotonic()
         frame = self.frames.first_since(req.camera, req.not_before_ns, timeout_s=wait_s, stop=self.rt.stop)
         timings = {"queue": queued_s, "frame_wait": time.monotonic() - t0}
@@ -230,7 +270,7 @@ class ReasonerAgent:
             return self._fail(req, f"no frame of camera {req.camera!r} with stamp >= {req.not_before_ns} "
                                    f"within {wait_s:.2f} s ({seen}; is its camera agent running?)", timings)
         return self._grasp(frame, request_id=req.request_id, options=req.options, timings=timings,
-                           deadline_ns=req.deadline_wall_ns)
+                           deadline_ns=deadline_ns)
 
     def _grasp(self, frame: RgbdFrame, *, request_id: str, options, timings: dict[str, float],
                deadline_ns: int) -> Outcome:
@@ -274,14 +314,17 @@ class ReasonerAgent:
         cam = grasp.frame.camera
         key = self.rt.keys.grasp(cam)
         payload = codec.encode(grasp)
-        self.rt.put_bytes(key, payload, codec.zenoh_encoding(grasp))
+        # Counted before the put: a client that has the grasp sees it counted.
+        self.served += 1
+        self.stopped_early += int(grasp.status == "ok" and grasp.stopped_early)
         with self._latest_lock:
             self._latest[cam] = (key, payload)
-        self.served += 1
+        self.rt.put_bytes(key, payload, codec.zenoh_encoding(grasp))
         if grasp.status == "ok":
-            self.log.info("reasoner: grasp %r on %s frame %d: pixel (%.0f, %.0f), %d queries (%d skipped), %.2f s",
-                          grasp.request_id, cam, grasp.frame.header.seq, *grasp.refined_pixel, grasp.queries,
-                          grasp.skipped_picks, grasp.timings_s.get("total", 0.0))
+            self.log.info("reasoner: grasp %r on %s frame %d: pixel (%.0f, %.0f), %d queries (%d skipped), "
+                          "%s, %.2f s", grasp.request_id, cam, grasp.frame.header.seq, *grasp.refined_pixel,
+                          grasp.queries, grasp.skipped_picks, "stopped early" if grasp.stopped_early else "no early stop",
+                          grasp.timings_s.get("total", 0.0))
         else:
             self.log.warning("reasoner: failed grasp %r on %s: %s", grasp.request_id, cam, grasp.error)
         if self.config.overlay and rgb is not None and result is not None:

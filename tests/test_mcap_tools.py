@@ -41,7 +41,11 @@ def test_info_reports_duration_counts_rates_and_schemas(tmp_path, capsys):
     assert re.search(r"messages:\s+112\b", out) and re.search(r"duration:\s+10\.000 s", out)
     assert re.search(r"oracle/arm/panda/state\s+101 msgs \(\s*10\.10 Hz\)\s+: oracle\.ArmState/1 \[msgpack\]", out)
     assert re.search(r"oracle/viz/overhead/grasp\s+11 msgs \(\s*1\.10 Hz\)\s+: image/jpeg \[image/jpeg\]", out)
-    assert "oracle-grasp.recording: host=cell-pc" in out and "zstd:" in out
+    assert "oracle-grasp.recording: host=cell-pc" in out
+    # mcap info's lines: chunks of all, sizes (space saved), rate; attachment and metadata counts.
+    assert re.search(r"\tzstd: \[(\d+)/\1 chunks\] \[[\d.]+ KiB/[\d.]+ KiB \([\d.]+%\)\] \[[\d.]+ B/sec\]", out), out
+    assert re.search(r"^attachments: 0$", out, re.M) and re.search(r"^metadata:\s+1$", out, re.M)
+    assert re.search(r"^start:\s+\S+ \(1765000000\.000000000\)$", out, re.M)  # exact ns, not float-rounded
 
 
 def test_recover_cli_on_a_truncated_file(tmp_path, capsys):
@@ -132,6 +136,10 @@ def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):
     out = tmp_path / "foxglove.mcap"
     assert mcap_main(["export", str(source), "--foxglove", str(out)]) == 0
     assert "oracle.SimState (1)" in capsys.readouterr().out
+    assert mcap_main(["info", str(out)]) == 0  # another writer's file: schemas named by their records
+    listing = capsys.readouterr().out
+    assert re.search(r"/oracle/arm/panda/state/joints\s+1 msgs .*: foxglove\.JointStates \[protobuf\]", listing)
+    assert re.search(r"/tf\s+\d+ msgs .*: foxglove\.FrameTransforms \[protobuf\]", listing)
 
     decoded: dict[str, list] = {}
     with open(out, "rb") as stream:
@@ -188,3 +196,45 @@ def test_leftover_recovery_skips_a_file_a_live_recorder_holds(tmp_path):
     assert (tmp_path / "live.mcap.active").exists() and not dead.exists()
     live.close()
     assert (tmp_path / "live.mcap").exists()
+
+
+def summary_groups(path: Path) -> tuple[set[int], list]:
+    """The opcodes of the records in the summary section, and its SummaryOffsets."""
+    from mcap.records import Footer, SummaryOffset
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as stream:
+        records = list(StreamReader(stream, skip_magic=False).records)
+    footer = next(r for r in records if isinstance(r, Footer))
+    opcodes, offsets, position = set(), [r for r in records if isinstance(r, SummaryOffset)], 0
+    with open(path, "rb") as stream:
+        stream.seek(footer.summary_start)
+        tail = stream.read()
+    while footer.summary_start and position < len(tail) - 8 - 8:  # records up to the footer and magic
+        opcode, length = tail[position], int.from_bytes(tail[position + 1: position + 9], "little")
+        opcodes.add(opcode)
+        position += 9 + length
+    return opcodes, offsets
+
+
+def test_summary_offsets_point_only_at_groups_that_exist(tmp_path):
+    """Independent checkers (e.g. pymcap-cli doctor) reject a SummaryOffset to
+    an empty group, which mcap's Python writer writes for attachments."""
+    path = tmp_path / "offsets.mcap"
+    with RecordingWriter(WriterConfig(path=path)) as writer:
+        write(writer, "oracle/arm/panda/state", ArmState(header=Header(), arm="panda", q=(0.0,) * 7), T0)
+    recovered = tmp_path / "copy.mcap"
+    mcap_main(["recover", str(path), "-o", str(recovered)])
+    for file in (path, recovered):
+        opcodes, offsets = summary_groups(file)
+        assert opcodes, f"{file}: no summary section"
+        assert all(o.group_opcode in opcodes and o.group_length > 0 for o in offsets), (file, offsets)
+
+
+def test_record_refuses_an_existing_output_before_joining_the_bus(tmp_path, capsys):
+    from shared.recording.cli import record_main
+
+    (tmp_path / "taken.mcap").write_bytes(b"x")
+    # No router listens there: only a check made before connecting can answer.
+    assert record_main(["-o", str(tmp_path / "taken.mcap"), "--mode", "client", "--connect", "tcp/127.0.0.1:9"]) == 1
+    assert "taken.mcap exists" in capsys.readouterr().err

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import queue
+import select
 import subprocess
 import sys
 import termios
@@ -162,3 +163,107 @@ def test_key_control_uses_cbreak_and_restores_the_terminal():
             assert pressed.get(timeout=5) == " "
         assert termios.tcgetattr(slave) == before
     os.close(master)
+
+
+class Terminal:
+    """A pseudo-terminal for a child process: what it writes, keys to press."""
+
+    def __init__(self) -> None:
+        self.master, self.slave = os.openpty()
+        self.text = ""
+
+    def wait_for(self, pattern: str, timeout_s: float = 20.0) -> str:
+        deadline = time.monotonic() + timeout_s
+        while pattern not in self.text:
+            left = deadline - time.monotonic()
+            assert left > 0, f"{pattern!r} never shown; the terminal shows {self.text[-400:]!r}"
+            ready, _, _ = select.select([self.master], [], [], left)
+            if ready:
+                try:
+                    self.text += os.read(self.master, 4096).decode(errors="replace")
+                except OSError:  # the child closed the terminal
+                    assert pattern in self.text, self.text[-400:]
+        return self.text
+
+    def press(self, key: bytes) -> None:
+        os.write(self.master, key)
+
+    def close(self) -> None:
+        os.close(self.master)
+
+
+def drain(collector: Collector, *, quiet_s: float) -> list:
+    """What arrives until nothing has for ``quiet_s``."""
+    items = []
+    while True:
+        try:
+            items.append(collector.items.get(timeout=quiet_s))
+        except queue.Empty:
+            return items
+
+
+def test_space_pauses_and_resumes_a_replay_in_a_terminal(zenoh_router, client_settings, tmp_path):
+    """--paused waits for space; space pauses and resumes; the progress line is redrawn in place."""
+    path = tmp_path / "tty.mcap"
+    make_recording(path, count=30, step_ns=S // 10)  # 3 s on each key
+    term = Terminal()
+    with open_session(client_settings) as session:
+        collector = Collector(session, "oracle/arm/**")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "shared.cli", "replay", str(path), "--keys", "oracle/arm/**", "--paused", "-q",
+             "--mode", "client", "--connect", zenoh_router.endpoint],
+            stdin=term.slave, stdout=term.slave, stderr=term.slave, cwd=REPO, env=agent_env(), start_new_session=True)
+        os.close(term.slave)
+        try:
+            term.wait_for("replay PAUSED     0.0/2.9 s  x1  0 msgs  pass 1  (space: pause/resume, q: quit)")
+            with pytest.raises(queue.Empty):
+                collector.items.get(timeout=0.5)  # --paused: nothing until space
+            term.press(b" ")
+            taken = collector.take(3)
+            term.press(b" ")
+            term.wait_for("replay PAUSED")
+            taken += drain(collector, quiet_s=0.3)  # what was on its way when the key was read
+            with pytest.raises(queue.Empty):
+                collector.items.get(timeout=1.0)  # paused: nothing more is put
+            term.press(b" ")
+            taken += collector.take(30 - len(taken))
+            text = term.wait_for("replayed 30 messages")
+            assert proc.wait(20) == 0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            term.close()
+        collector.close()
+    assert "\r" in text and "replay done" in text and "pass 1" in text
+    assert "\x1b[K" in text  # the line is redrawn in place
+    assert [seq for _, seq, _ in taken] == list(range(30))
+    assert taken[-1][2] - taken[0][2] >= 2.9 + 1.0  # 2.9 s of recording and the pause
+    assert text.count("replay playing") >= 2  # redrawn while playing
+
+
+def test_served_keys_answer_queries_with_the_last_sample_replayed(client_settings, tmp_path):
+    path = tmp_path / "served.mcap"
+    make_recording(path, count=5, step_ns=S // 100)
+    stop = threading.Event()
+
+    def ask(session) -> list[tuple[str, int]]:
+        return [(str(r.ok.key_expr), codec.decode(r.ok.payload.to_bytes(), ArmState).header.seq)
+                for r in session.get("oracle/grasp/*", timeout=5.0) if r.ok is not None]
+
+    with open_session(client_settings) as session, open_session(client_settings) as player:
+        collector = Collector(session, "oracle/grasp/overhead")
+        replayer = Replayer(player, [path], stop=stop, config=ReplayConfig(
+            keys=("oracle/grasp/**",), serve=("oracle/grasp/overhead",), paused=True, loop=True, rate=10))
+        thread = threading.Thread(target=replayer.run)
+        thread.start()
+        try:
+            assert ask(session) == []  # nothing replayed yet: nothing to answer with
+            replayer.clock.toggle()
+            collector.take(5)
+            answers = ask(session)
+        finally:
+            stop.set()
+            thread.join(10)
+        collector.close()
+    assert [key for key, _ in answers] == ["oracle/grasp/overhead"]  # the hand's key is not served
+    assert answers[0][1] in range(5)

@@ -1,12 +1,14 @@
 """Offline re-reasoning: frames and requests recorded from a live cell,
 replayed into a fresh reasoner process (deterministic geometric oracle),
-give the grasps that were recorded."""
+give the grasps that were recorded, also once the requests' deadlines have
+passed on the wall clock (a replay is always later than the recording)."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 import threading
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -16,12 +18,14 @@ from mcap.reader import make_reader
 
 from shared import codec
 from shared.images import encode_depth, encode_rgb
-from shared.messages import Grasp, GraspRequest, Header, Intrinsics, Pose, RgbdFrame
+from shared.messages import Grasp, GraspRequest, Header, Intrinsics, Pose, RgbdFrame, replace
 from shared.recording.replay import ReplayConfig, Replayer
 from shared.session import open_session
 from tests.conftest import REPO, agent_env
 from tests.test_record_replay import Sample, publish, record_while
 
+# What the arm gives a request (its grasp timeout), shortened: the test waits for it to pass.
+BUDGET_NS = 4_000_000_000
 OVERHEAD = Pose(p=(0.5, 0.0, 1.2), q_wxyz=(0.0, 1.0, 0.0, 0.0))
 INTR = Intrinsics(fx=600.0, fy=600.0, cx=320.0, cy=240.0)
 
@@ -47,17 +51,18 @@ def cell_traffic() -> list[Sample]:
     # frames with the same background for one (mean grey difference < 12).
     for seq, centre, grey in ((1, (200, 150), 110), (2, (380, 330), 170)):
         f = frame(seq, centre, grey)
-        req = GraspRequest(header=Header.now(), request_id=f"r-{seq}", camera="overhead",
-                           not_before_ns=f.header.stamp_ns)
+        header = Header.now()
+        req = GraspRequest(header=header, request_id=f"r-{seq}", camera="overhead",
+                           not_before_ns=f.header.stamp_ns, deadline_wall_ns=header.wall_ns + BUDGET_NS)
         samples += [("oracle/camera/overhead/rgbd", codec.encode(f), codec.zenoh_encoding(f)),
                     ("oracle/request/overhead", codec.encode(req), codec.zenoh_encoding(req))]
     return samples
 
 
 @contextmanager
-def reasoner(endpoint: str):
+def reasoner(endpoint: str, oracle: str = "geometric"):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "reasoner_agent", "--oracle", "geometric", "--no-overlay",
+        [sys.executable, "-m", "reasoner_agent", "--oracle", oracle, "--no-overlay",
          "--mode", "client", "--connect", endpoint],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO, env=agent_env(),
     )
@@ -68,6 +73,12 @@ def reasoner(endpoint: str):
     finally:
         proc.terminate()
         proc.wait(20)
+
+
+def deadlines_passed(traffic: list[Sample]) -> None:
+    """Return once every request's deadline is behind the wall clock."""
+    last = max(codec.decode(p, GraspRequest).deadline_wall_ns for k, p, _ in traffic if k.startswith("oracle/request/"))
+    threading.Event().wait(max(0.0, (last - time.time_ns()) / 1e9 + 0.05))  # waiting for the clock, not for a process
 
 
 def grasps(path: Path) -> list[Grasp]:
@@ -90,6 +101,7 @@ def test_replayed_frames_and_requests_give_the_recorded_grasps(zenoh_router, cli
         with reasoner(zenoh_router.endpoint):
             # Frames, requests and the two grasps the reasoner answers with.
             record_while(recorder_session, live, len(traffic) + 2, lambda: publish(other, traffic))
+        deadlines_passed(traffic)
         with reasoner(zenoh_router.endpoint):
             record_while(recorder_session, offline, 2, lambda: Replayer(
                 other, [live], config=ReplayConfig(keys=("oracle/camera/**", "oracle/request/**"), rate=4.0),
@@ -98,3 +110,14 @@ def test_replayed_frames_and_requests_give_the_recorded_grasps(zenoh_router, cli
     assert [g.request_id for g in recorded] == ["r-1", "r-2"] and all(g.status == "ok" for g in recorded)
     assert recorded[0].pixel != recorded[1].pixel  # two different scenes, two different grasps
     assert [what_was_decided(g) for g in replayed] == [what_was_decided(g) for g in recorded]
+
+
+def test_a_request_keeps_its_budget_whenever_it_arrives():
+    from reasoner_agent.agent import local_deadline_ns
+
+    made = Header(wall_ns=1_000 * 10**9)
+    old = GraspRequest(header=made, request_id="r", camera="overhead", deadline_wall_ns=made.wall_ns + BUDGET_NS)
+    assert local_deadline_ns(old, received_wall_ns=made.wall_ns + 60 * 10**9) == made.wall_ns + 60 * 10**9 + BUDGET_NS
+    assert local_deadline_ns(replace(old, deadline_wall_ns=0), received_wall_ns=5) == 0  # none stays none
+    headerless = replace(old, header=Header())
+    assert local_deadline_ns(headerless, received_wall_ns=5) == old.deadline_wall_ns

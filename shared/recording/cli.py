@@ -48,7 +48,8 @@ def record_parser() -> argparse.ArgumentParser:
     p.add_argument("--split-duration", type=float, metavar="S",
                    help="start a new file every S seconds: NAME_000.mcap, NAME_001.mcap, ...")
     p.add_argument("--compression", choices=list(COMPRESSIONS), default="zstd",
-                   help="chunk compression (default: zstd; lz4 costs less CPU, none the least)")
+                   help="chunk compression (default: zstd, the smallest files; lz4 about half zstd's CPU on "
+                        "noisy camera frames; none no compression CPU, the biggest files; bench/bench_record.py)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C/SIGTERM)")
     p.add_argument("--no-recover", action="store_true", help="leave leftover .active files alone")
     add_zenoh_arguments(p)
@@ -66,6 +67,7 @@ def record_main(argv: list[str]) -> int:
 
 
 def _record(args: argparse.Namespace, argv: list[str]) -> int:
+    from shared.recording.errors import RecordingError
     from shared.recording.recorder import Recorder, RecorderConfig
     from shared.recording.recover import recover_leftovers
     from shared.recording.writer import RecordingWriter, WriterConfig
@@ -88,6 +90,10 @@ def _record(args: argparse.Namespace, argv: list[str]) -> int:
     if not args.no_recover:
         for result in recover_leftovers(output.parent):
             print(f"recovered {result.source} → {result.output} ({result.messages} messages)", file=sys.stderr)
+    first = writer_config.file_path(0)
+    for taken in (first, wk.active_path(first)):
+        if taken.exists():  # said before joining the bus, not after
+            raise RecordingError(f"{taken} exists: choose another output name (-o) or move it away")
     with AgentRuntime(role="recorder", settings=settings) as rt:
         with RecordingWriter(writer_config) as writer:
             with Recorder(rt.session, writer, config=rec_config, stop=rt.stop) as recorder:
@@ -124,6 +130,9 @@ def replay_parser() -> argparse.ArgumentParser:
     p.add_argument("--remap", nargs="+", type=_remap, default=[], metavar="OLD=NEW",
                    help="rename key prefixes, e.g. oracle=replayed")
     p.add_argument("--paused", action="store_true", help="start paused (space to start)")
+    p.add_argument("--serve", nargs="+", default=[], metavar="KEYEXPR",
+                   help="also answer queries on these keys with the last sample replayed there, as their agent "
+                        "did live, e.g. 'oracle/sim/*/model' for a reasoner with the annotation oracle")
     p.add_argument("--wait-subscribers", type=float, default=1.0, metavar="S",
                    help="wait up to S seconds for subscribers before playing (default: 1)")
     add_zenoh_arguments(p)
@@ -147,7 +156,7 @@ def _replay(args: argparse.Namespace) -> int:
 
     config = ReplayConfig(rate=args.rate, loop=args.loop, start_s=args.start, duration_s=args.duration,
                           keys=tuple(args.keys), exclude=tuple(args.exclude), remap=tuple(args.remap),
-                          paused=args.paused, wait_subscribers_s=args.wait_subscribers)
+                          paused=args.paused, wait_subscribers_s=args.wait_subscribers, serve=tuple(args.serve))
     progress = ProgressLine()
     with AgentRuntime(role="replay", settings=settings_from_args(args)) as rt:
         replayer = Replayer(rt.session, args.files, config=config, stop=rt.stop,
@@ -162,20 +171,23 @@ def _replay(args: argparse.Namespace) -> int:
             try:
                 stats = replayer.run()
             finally:
-                progress.update(_progress_text(replayer.stats, replayer.clock, keys), force=True)
+                ended = "stopped" if rt.stop.is_set() else "done"
+                progress.update(_progress_text(replayer.stats, replayer.clock, keys, ended=ended), force=True)
                 progress.close()
     print(f"replayed {stats.published} messages ({stats.loops} pass{'es' if stats.loops != 1 else ''})",
           file=sys.stderr)
     return 0
 
 
-def _progress_text(stats, clock, keys) -> str:
+def _progress_text(stats, clock, keys, *, ended: str = "") -> str:
     position = max(0.0, (clock.position_ns() - stats.start_ns) / 1e9)
     total = max(0.0, (min(stats.end_ns, stats.recording_end_ns) - stats.start_ns) / 1e9)
-    state = "PAUSED" if clock.paused else "playing"
-    hint = "  (space: pause/resume, q: quit)" if keys.active else ""
+    state = ended or ("PAUSED" if clock.paused else "playing")
+    hint = "  (space: pause/resume, q: quit)" if keys.active and not ended else ""
+    # A finished pass is counted in stats.loops; the one playing is not yet.
+    passes = max(1, stats.loops) if ended else stats.loops + 1
     return (f"replay {state} {min(position, total):7.1f}/{total:.1f} s  x{clock.rate:g}  "
-            f"{stats.published} msgs  pass {stats.loops + 1}{hint}")
+            f"{stats.published} msgs  pass {passes}{hint}")
 
 
 # --------------------------------------------------------------------------- mcap tools

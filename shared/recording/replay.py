@@ -5,6 +5,8 @@ Publishers are reliable and block on congestion, so a replay into a slow
 subscriber slows down instead of dropping. Before playing, every key about to
 be replayed gets its publisher and up to ``wait_subscribers_s`` to see a
 subscriber, so the first messages are not put before the routes exist.
+Keys named in ``serve`` also answer queries (``get``) with the last sample
+replayed on them, as the agent that served them live did (a scene's model).
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ PROGRESS_EVERY_S = 0.25
 @dataclass(frozen=True, kw_only=True)
 class ReplayConfig:
     """``start_s``/``duration_s``: the window, in seconds from the recording's
-    first message; ``remap``: (OLD, NEW) key prefixes, first match wins."""
+    first message; ``remap``: (OLD, NEW) key prefixes, first match wins;
+    ``serve``: recorded keys whose last replayed sample answers queries."""
 
     rate: float = 1.0
     loop: bool = False
@@ -47,6 +50,7 @@ class ReplayConfig:
     remap: tuple[tuple[str, str], ...] = ()
     paused: bool = False
     wait_subscribers_s: float = 1.0
+    serve: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not 0 < self.rate <= 1000:
@@ -59,6 +63,7 @@ class ReplayConfig:
             raise ConfigError(f"--wait-subscribers {self.wait_subscribers_s}: expected ≥ 0 s")
         parse_key_expressions(self.keys, what="key")
         parse_key_expressions(self.exclude, what="exclude")
+        parse_key_expressions(self.serve, what="serve")
         for old, new in self.remap:
             parse_key_expressions((old, new), what="remap")
 
@@ -97,6 +102,10 @@ class Replayer:
         self._filter = KeyFilter(include=config.keys, exclude=config.exclude)
         self._routes: dict[tuple[str, int], tuple[zenoh.Publisher, zenoh.Encoding] | None] = {}
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._served = KeyFilter(include=config.serve) if config.serve else None
+        self._last: dict[str, tuple[bytes, zenoh.Encoding]] = {}  # served key -> last sample put
+        self._queryables: list[zenoh.Queryable] = []
+        self._served_out: set[str] = set()  # the served keys, as replayed (remapped)
         self.clock = PlaybackClock(rate=config.rate, paused=config.paused)
         self.stats = ReplayStats()
 
@@ -115,8 +124,9 @@ class Replayer:
                 if not self.config.loop:
                     break
         finally:
-            for pub in self._publishers.values():
-                pub.undeclare()
+            for declared in [*self._queryables, *self._publishers.values()]:
+                declared.undeclare()
+            self._queryables.clear()
             self._publishers.clear()
         return self.stats
 
@@ -148,6 +158,9 @@ class Replayer:
                 if out not in self._publishers:
                     self._publishers[out] = self._session.declare_publisher(
                         out, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+                    if self._served is not None and self._served.accepts(key):
+                        self._served_out.add(out)
+                        self._queryables.append(self._session.declare_queryable(out, self._answer, complete=False))
                 route = (self._publishers[out], zenoh.Encoding(wk.zenoh_encoding_of(channel)))
             self._routes[route_key] = route
         return self._routes[route_key]
@@ -160,10 +173,18 @@ class Replayer:
             if not self._wait(message.log_time):
                 return
             publisher, encoding = route
+            if self._served_out and str(publisher.key_expr) in self._served_out:
+                self._last[str(publisher.key_expr)] = (message.data, encoding)
             publisher.put(message.data, encoding=encoding)
             self.stats.published += 1
             if self._on_progress is not None:
                 self._on_progress(self.stats, self.clock)
+
+    def _answer(self, query: zenoh.Query) -> None:
+        """A query on a served key: the last sample replayed there, if any yet."""
+        for key, (payload, encoding) in list(self._last.items()):
+            if query.key_expr.intersects(key):
+                query.reply(key, payload, encoding=encoding)
 
     def _wait(self, log_ns: int) -> bool:
         while not self.clock.wait_until(log_ns, self._stop, timeout_s=PROGRESS_EVERY_S):

@@ -6,7 +6,7 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from mcap.records import Channel
+from mcap.records import Channel, Schema
 
 from shared.codec import ENCODING_PREFIX, parse_encoding
 
@@ -63,9 +63,12 @@ def zenoh_key_of(channel: Channel) -> str:
     return channel.metadata.get(META_KEY) or channel.topic
 
 
-def schema_label(channel: Channel) -> str:
-    """``oracle.Grasp/1`` for our schemas, else the encoding (``image/jpeg``)."""
+def schema_label(channel: Channel, schema: Schema | None = None) -> str:
+    """``oracle.Grasp/1`` for our schemas, the MCAP schema's name for other
+    files' channels (``foxglove.RawImage``), else the encoding (``image/jpeg``)."""
     meta = channel.metadata
+    if schema is not None and schema.name:
+        return schema.name
     if meta.get(META_SCHEMA):
         return f"{meta[META_SCHEMA]}/{meta.get(META_VERSION, '?')}"
     return meta.get(META_ENCODING) or channel.message_encoding
