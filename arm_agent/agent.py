@@ -4,9 +4,10 @@ Threads: Zenoh callbacks only decode and enqueue (commands, grasps) or reply
 from a cached payload (the model query); one sim thread steps MuJoCo, runs
 the commands one at a time and publishes SimState (``sim_rate_hz``) always and
 ArmState (``arm_rate_hz`` while moving, ``idle_arm_rate_hz`` otherwise), each
-throttled on the wall clock. A ``stop`` command halts motion at once from the
-callback thread through :class:`Halt`; commands received before a stop are
-dropped, those after it run.
+on a fixed wall-clock schedule with catch-up (:class:`arm_agent.rate.RateTimer`),
+so a late tick or a short stall under load does not lower the rate. A
+``stop`` command halts motion at once from the callback thread through
+:class:`Halt`; commands received before a stop are dropped, those after it run.
 
 Keys (see ``shared.keys``): in ``arm/{arm}/command``, ``grasp/{camera}``;
 out ``arm/{arm}/state|trajectory|result``, ``request/{camera}``,
@@ -24,6 +25,7 @@ import zenoh
 
 from arm_agent.cell import Cell, CellConfig
 from arm_agent.cycle import PickCycle
+from arm_agent.rate import RateTimer
 from shared import codec
 from shared.errors import ConfigError
 from shared.messages import ArmCommand, Grasp, SimModel
@@ -99,7 +101,7 @@ class ArmAgent:
         self._model_reply: tuple[bytes, str] = self._encode_model(self.cell.sim_model(self.config.world))
         self._thread: threading.Thread | None = None
         self._seq = {"sim": 0, "arm": 0}
-        self._last = {"sim": 0.0, "arm": 0.0}
+        self._timers = {"sim": RateTimer(self.config.sim_rate_hz), "arm": RateTimer(self.config.idle_arm_rate_hz)}
         self.cycle = PickCycle(self)
 
     # ---------------------------------------------------------------- lifecycle
@@ -109,6 +111,7 @@ class ArmAgent:
         rt.subscribe(self.keys.arm_command(cfg.arm), ArmCommand, self._on_command)
         rt.subscribe(self.keys.grasp("*"), Grasp, self._on_grasp)
         rt.declare(rt.session.declare_queryable(self.keys.sim_model(cfg.world), self._on_model_query, complete=False))
+        self._put_model()
         self._thread = threading.Thread(target=self._loop, name="arm-sim", daemon=True)
         self._thread.start()
         rt.log.info("arm %s ready in world %s: object %s, model %s", cfg.arm, cfg.world,
@@ -136,6 +139,12 @@ class ArmAgent:
 
     def _on_grasp(self, _key: str, grasp: Grasp) -> None:
         self.grasps.put((time.time_ns(), grasp))
+
+    def _put_model(self) -> None:
+        """Also put each new model (before the states that name it): queries
+        are not recorded, samples are, so a recording holds every scene's
+        model and a replay can answer for it (``replay --serve``)."""
+        self.rt.put_bytes(self.keys.sim_model(self.config.world), *self._model_reply)
 
     def _on_model_query(self, query: zenoh.Query) -> None:
         payload, encoding = self._model_reply
@@ -192,6 +201,7 @@ class ArmAgent:
     def reset(self, *, seed: int, object_name: str) -> None:
         self.cell.reset(seed=None if seed < 0 else seed, object_name=object_name)
         self._model_reply = self._encode_model(self.cell.sim_model(self.config.world))
+        self._put_model()
         self.rt.log.info("new scene: %s (seed %d, model %s)", self.cell.object_name, self.cell.seed, self.cell.model_id)
         self.publish_state("idle", force=True)
 
@@ -201,15 +211,15 @@ class ArmAgent:
         self.publish_state(mode)
 
     def publish_state(self, mode: str, *, force: bool = False) -> None:
+        """Put SimState and ArmState when their schedules are due (both at once when ``force``)."""
         now = time.perf_counter()
         cfg = self.config
-        if force or now - self._last["sim"] >= 1.0 / cfg.sim_rate_hz:
-            self._last["sim"] = now
+        timers = self._timers
+        timers["arm"].rate_hz = cfg.arm_rate_hz if mode in ("moving", "picking") else cfg.idle_arm_rate_hz
+        if timers["sim"].due(now) or force:
             self._seq["sim"] += 1
             self.rt.put(self.keys.sim_state(cfg.world), self.cell.sim_state(cfg.world, seq=self._seq["sim"]))
-        arm_rate = cfg.arm_rate_hz if mode in ("moving", "picking") else cfg.idle_arm_rate_hz
-        if force or now - self._last["arm"] >= 1.0 / arm_rate:
-            self._last["arm"] = now
+        if timers["arm"].due(now) or force:
             self._seq["arm"] += 1
             self.rt.put(self.keys.arm_state(cfg.arm), self.cell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"]))
 

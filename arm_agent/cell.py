@@ -77,8 +77,11 @@ class Cell:
     def _observe_poses(self) -> dict[str, np.ndarray]:
         reach = self.world.config
         centre = np.array([sum(reach.reach_x_m) / 2, sum(reach.reach_y_m) / 2, TABLE_TOP_Z + HAND_VIEW_HEIGHT_M])
-        # Closing along world y: the hand camera's image up is then world +x, like the overhead one.
-        res = self.ik.solve(centre, top_down_rotation(np.pi / 2))
+        # Fingers closing along world y with the hand's x along world +x: the hand
+        # camera's image up (the hand's x) is then world +x, the robot at the
+        # bottom of the image as in the overhead view. That is the home
+        # posture's yaw, so joint 7 stays near the middle of its range.
+        res = self.ik.solve(centre, top_down_rotation(-np.pi / 2))
         if not res.ok:
             raise ConfigError(f"no IK for the hand camera's observe pose at {centre.tolist()}: {res.reason}")
         return {"overhead": np.array(OBSERVE_Q, dtype=float), "hand": res.q}

@@ -28,8 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--realtime", type=float, default=1.0, metavar="FACTOR",
                    help="sim pace: 1 = real time (default), 2 = twice as fast, 0 = as fast as the CPU allows")
     g.add_argument("--speed", type=float, default=0.5, metavar="FRACTION",
-                   help="fraction of Franka's velocity limits, in (0, 1]; acceleration and jerk scale with it "
-                        "so every plan is the same path in less or more time (default: 0.5)")
+                   help="speed factor s in (0, 1] on Franka's limits: velocity x s, acceleration x s^2, "
+                        "jerk x s^3, so every plan is the same path in more or less time (default: 0.5)")
     g.add_argument("--robot-mjcf", type=_mjcf, default=None, metavar="FILE.xml",
                    help="a Panda MJCF (e.g. with meshes) with joints joint1..7, finger_joint1/2 and a 'hand' "
                         "body, in place of the bundled model")

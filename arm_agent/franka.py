@@ -43,8 +43,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from arm_agent.limits import FRANKA_Q_LOWER, FRANKA_Q_UPPER, GRIPPER_WIDTH_MAX_M
 from shared.errors import ConfigError
-
 
 
 class RobotModelError(ConfigError):
@@ -62,15 +62,12 @@ PAD_GEOMS = ("left_pad", "right_pad")
 
 TCP_OFFSET_M = 0.1034
 FLANGE_OFFSET_M = 0.107
-GRIPPER_MAX_WIDTH_M = 0.08
+GRIPPER_MAX_WIDTH_M = GRIPPER_WIDTH_MAX_M
 GRIPPER_FORCE_N = 70.0
 
-# Franka's documented limits ("control parameters joint panda").
-Q_LOWER = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
-Q_UPPER = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
-DQ_MAX = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
-DDQ_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
-DDDQ_MAX = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0])
+# Franka's documented joint ranges, from the one table of limits (arm_agent.limits).
+Q_LOWER = np.array(FRANKA_Q_LOWER)
+Q_UPPER = np.array(FRANKA_Q_UPPER)
 TAU_MAX = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 # Menagerie's servo gains; kv = kp / 10.
 KP = np.array([4500.0, 4500.0, 3500.0, 3500.0, 2000.0, 2000.0, 2000.0])
@@ -193,18 +190,21 @@ def add_actuation(spec: mujoco.MjSpec) -> None:
         solref=[0.005, 1.0], solimp=[0.95, 0.99, 0.001, 0.5, 2.0],
     )
     for name, joint, lo, hi, kp, tau in zip(ARM_ACTUATORS, ARM_JOINTS, Q_LOWER, Q_UPPER, KP, TAU_MAX):
-        act = spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_position(kp=float(kp), kv=float(kp) / 10.0)
-        act.ctrlrange = [float(lo), float(hi)]
-        act.forcerange = [-float(tau), float(tau)]
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    grip = spec.add_actuator(name=GRIPPER_ACTUATOR, target=GRIPPER_TENDON, trntype=mujoco.mjtTrn.mjTRN_TENDON)
-    grip.set_to_position(kp=_GRIPPER_KP, kv=_GRIPPER_KV)
-    grip.ctrlrange = [0.0, GRIPPER_MAX_WIDTH_M]
-    grip.forcerange = [-GRIPPER_FORCE_N, GRIPPER_FORCE_N]
-    grip.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    grip.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        _add_servo(spec, name, joint, mujoco.mjtTrn.mjTRN_JOINT, kp=float(kp), kv=float(kp) / 10.0,
+                   ctrl=(float(lo), float(hi)), force=float(tau))
+    _add_servo(spec, GRIPPER_ACTUATOR, GRIPPER_TENDON, mujoco.mjtTrn.mjTRN_TENDON, kp=_GRIPPER_KP, kv=_GRIPPER_KV,
+               ctrl=(0.0, GRIPPER_MAX_WIDTH_M), force=GRIPPER_FORCE_N)
+
+
+def _add_servo(spec: mujoco.MjSpec, name: str, target: str, trntype: mujoco.mjtTrn, *, kp: float, kv: float,
+               ctrl: tuple[float, float], force: float) -> None:
+    """A position servo on ``target``: ctrl limited to ``ctrl``, force to ±``force`` (N·m or N)."""
+    act = spec.add_actuator(name=name, target=target, trntype=trntype)
+    act.set_to_position(kp=kp, kv=kv)
+    act.ctrlrange = list(ctrl)
+    act.forcerange = [-force, force]
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
 
 
 def franka_spec() -> mujoco.MjSpec:

@@ -20,10 +20,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from arm_agent.franka import ARM_JOINTS, TCP_SITE
 from arm_agent.limits import FRANKA_HOME_Q, ArmLimits
 from shared.errors import ConfigError
-
-ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -66,7 +65,7 @@ def wrap_angle(a: float) -> float:
 class IkSolver:
     """DLS IK for the arm joints of ``model``, to the pose of ``site``."""
 
-    def __init__(self, model: mujoco.MjModel, *, site: str = "tcp", joints: tuple[str, ...] = ARM_JOINTS,
+    def __init__(self, model: mujoco.MjModel, *, site: str = TCP_SITE, joints: tuple[str, ...] = ARM_JOINTS,
                  home_q: tuple[float, ...] = FRANKA_HOME_Q, limits: ArmLimits | None = None,
                  config: IkConfig | None = None) -> None:
         self.model = model

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from arm_agent import franka
+from arm_agent.world import sim_time_ns
 from shared.errors import ConfigError
 
 # Falling behind the wall clock by more than this re-anchors the pacing
@@ -53,7 +54,7 @@ class CellSim:
 
     @property
     def time_ns(self) -> int:
-        return int(round(self.data.time * 1e9))
+        return sim_time_ns(self.data)
 
     def q(self) -> np.ndarray:
         return self.data.qpos[self.qpos_adr].copy()
@@ -87,14 +88,6 @@ class CellSim:
     def hold_here(self) -> None:
         """Servo to where the arm is now (a stop)."""
         self.set_targets(self.q(), float(self.data.ctrl[self.grip_act]))
-
-    def set_arm(self, q: np.ndarray, width_m: float) -> None:
-        """Teleport the arm (scene reset), targets included; recomputes the kinematics."""
-        self.data.qpos[self.qpos_adr] = q
-        self.data.qvel[self.dof_adr] = 0.0
-        self.data.qpos[self.finger_adr] = width_m / 2.0
-        self.set_targets(q, width_m)
-        mujoco.mj_forward(self.model, self.data)
 
     def step(self, n: int = 1, *, realtime: float | None = None) -> None:
         """Advance ``n`` physics steps, then wait for the wall clock if paced."""

@@ -14,6 +14,7 @@ import math
 import mujoco
 import numpy as np
 
+from arm_agent.world import sim_time_ns
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
 
 _AXIS_PROBE_M = 0.02
@@ -61,7 +62,7 @@ def annotated_grasp(model: mujoco.MjModel, data: mujoco.MjData, *, center_world:
                     camera: str = "overhead", request_id: str = "", stamp_ns: int | None = None,
                     offset_world: np.ndarray | None = None) -> Grasp:
     """The Grasp a perfect reasoner sends for an annotation (world frame), optionally moved by ``offset_world``."""
-    stamp = int(round(data.time * 1e9)) if stamp_ns is None else stamp_ns
+    stamp = sim_time_ns(data) if stamp_ns is None else stamp_ns
     frame = camera_frame(model, data, camera, stamp_ns=stamp)
     center = np.asarray(center_world, dtype=float) + (0.0 if offset_world is None else np.asarray(offset_world))
     hit = surface_hit(model, data, camera, center)

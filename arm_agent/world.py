@@ -1,201 +1,44 @@
 """The simulated cell: the Franka on a table, one object of the library, cameras.
 
-Frames: the world origin is the robot base (``link0``), z up, x towards the
-table's far side; the table top is the plane z = :data:`TABLE_TOP_Z`. The
-object's body is ``object`` (a free joint); its qpos follows the robot's 9.
-
-A scene is drawn from a seed: which object, where on the table (every grasp
-annotation lands in the top-down reach box of :class:`WorldConfig`), its yaw
-and its colours. The same seed gives the same scene; each new scene gets a
-new ``model_id``, so a remote renderer knows to fetch the model again.
+:class:`World` holds the MuJoCo model and data of the current scene (drawn
+and built by :mod:`arm_agent.scene`, whose names are re-exported here); the
+object's qpos follows the robot's 9. Each new scene gets a new ``model_id``,
+so a remote renderer knows to fetch the model again, and world time runs on
+across scenes.
 
 API: :class:`World` (``model``, ``data``, ``scene``, ``model_id``,
 ``reset(seed=, object_name=, arm_q=)``, ``set_arm(q, gripper_width_m=)``,
-``step(n)``, ``time_s``/``time_ns``, ``qpos``, ``object_pose()``,
+``step(n)``, ``time_ns``, ``qpos``, ``object_pose()``,
 ``annotations_world()``, ``to_sim_model(world)``, ``to_sim_state(world)``);
-:func:`draw_scene` and :func:`build_spec` for the pieces; :func:`load_world_mjcf`
-compiles an exported cell (what a remote renderer does).
-
-Cameras (MuJoCo convention: look along −z, +x right, +y up):
-
-- ``overhead``: fixed above the table, looking straight down, the robot at the
-  bottom of the image; it sees the whole area objects are placed in.
-- ``hand``: on the hand, looking along the approach direction (the hand's +z).
+:func:`load_world_mjcf` compiles an exported cell (what a remote renderer does).
 """
 
 from __future__ import annotations
 
-import math
 import uuid
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from arm_agent import franka
-from arm_agent.objects import LIBRARY, ObjectSpec, get_object, jitter_palette
+from arm_agent.objects import LIBRARY, get_object
+from arm_agent.scene import (CAMERAS, OBJECT_BODY, OBJECT_JOINT, TABLE_TOP_Z, Scene, WorldConfig, build_spec,
+                             draw_scene, overhead_view_box)
 from shared.errors import ConfigError
 from shared.messages import GraspAnnotation, Header, Pose, SimModel, SimState
 
-TABLE_TOP_Z = 0.0
-OBJECT_BODY = "object"
-OBJECT_JOINT = "object_free"
-CAMERAS = ("overhead", "hand")
+__all__ = ["CAMERAS", "OBJECT_BODY", "OBJECT_JOINT", "OBSERVE_Q", "TABLE_TOP_Z", "Scene", "World", "WorldConfig",
+           "annotation_to_world", "build_spec", "draw_scene", "load_world_mjcf", "overhead_view_box",
+           "robot_mjcf_path", "sim_time_ns"]
+
 # The arm folded back over its base, out of the overhead camera's view.
 OBSERVE_Q = np.array([0.0, -1.2, 0.0, -2.9, 0.0, 1.9, 0.785])
-_MAX_PLACEMENT_TRIES = 200
-_SPAWN_GAP_M = 0.001  # objects start this far above the table and settle onto it
 
 
-@dataclass(frozen=True, kw_only=True)
-class WorldConfig:
-    """How the cell is built. Lengths in metres, angles in degrees where ``_deg``."""
-
-    timestep_s: float = 0.002
-    robot_mjcf: str | None = None  # a mesh model with the same names; None = the bundled one
-    reach_x_m: tuple[float, float] = (0.35, 0.65)  # where grasp centres may land, in front of the base
-    reach_y_m: tuple[float, float] = (-0.2, 0.2)
-    colour_jitter: float = 0.08
-    settle_s: float = 0.5  # simulated time a reset lets the object come to rest
-    overhead_size: tuple[int, int] = (640, 480)
-    overhead_height_m: float = 1.0  # above the table, over the centre of the reach box
-    overhead_fovy_deg: float = 30.0
-    hand_fovy_deg: float = 55.0
-    offscreen_size: tuple[int, int] = (1280, 960)
-
-    def __post_init__(self) -> None:
-        if not 0.0005 <= self.timestep_s <= 0.004:
-            raise ConfigError(f"timestep_s: expected 0.0005..0.004 s for stable grasps, got {self.timestep_s}")
-        for name in ("reach_x_m", "reach_y_m"):
-            lo, hi = getattr(self, name)
-            if not lo < hi:
-                raise ConfigError(f"{name}: expected (low, high) with low < high, got {(lo, hi)}")
-        if self.reach_x_m[0] < 0.2 or self.reach_x_m[1] > 0.8:
-            raise ConfigError(f"reach_x_m: expected within 0.2..0.8 m of the base (top-down reach), got {self.reach_x_m}")
-        if self.robot_mjcf is not None and not Path(self.robot_mjcf).is_file():
-            raise ConfigError(f"robot_mjcf {self.robot_mjcf}: no such file; give the path of a Panda MJCF "
-                              "with the joints joint1..joint7, finger_joint1, finger_joint2 and a body 'hand'")
-        if not 0.0 <= self.colour_jitter <= 0.3:
-            raise ConfigError(f"colour_jitter: expected 0..0.3, got {self.colour_jitter}")
-        if self.settle_s < 0.0:
-            raise ConfigError(f"settle_s: expected >= 0, got {self.settle_s}")
-        if not 1.0 <= self.overhead_fovy_deg <= 120.0 or not 1.0 <= self.hand_fovy_deg <= 120.0:
-            raise ConfigError("overhead_fovy_deg, hand_fovy_deg: expected 1..120 degrees")
-        ow, oh = self.offscreen_size
-        if ow < self.overhead_size[0] or oh < self.overhead_size[1]:
-            raise ConfigError(f"offscreen_size {self.offscreen_size} must hold overhead_size {self.overhead_size}")
-
-
-@dataclass(frozen=True, kw_only=True)
-class Scene:
-    """One drawn scene: the object and its pose on the table (x, y in m, yaw in rad)."""
-
-    seed: int
-    object_name: str
-    x: float
-    y: float
-    yaw: float
-    palette: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
-
-
-def draw_scene(seed: int, *, config: WorldConfig, object_name: str | None = None) -> Scene:
-    """The scene of ``seed``: a random object (or ``object_name``) placed so that
-    every grasp annotation is inside the reach box. Raises ConfigError for an
-    unknown object or one that cannot be placed."""
-    rng = np.random.default_rng(seed)
-    names = list(LIBRARY)
-    name = names[int(rng.integers(len(names)))] if object_name is None else object_name
-    spec = get_object(name)
-    for _ in range(_MAX_PLACEMENT_TRIES):
-        x, y = rng.uniform(*config.reach_x_m), rng.uniform(*config.reach_y_m)
-        yaw = float(rng.uniform(-math.pi, math.pi))
-        if all(_in_reach(_to_world_xy(g.center, x, y, yaw), config) for g in spec.grasps):
-            palette = jitter_palette(spec.palette, rng, amount=config.colour_jitter)
-            return Scene(seed=seed, object_name=name, x=float(x), y=float(y), yaw=yaw, palette=palette)
-    raise ConfigError(f"object {name!r} cannot be placed with all grasps inside x {config.reach_x_m}, "
-                      f"y {config.reach_y_m}; widen the reach box")
-
-
-def _to_world_xy(p, x: float, y: float, yaw: float) -> tuple[float, float]:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return (x + c * p[0] - s * p[1], y + s * p[0] + c * p[1])
-
-
-def _in_reach(xy: tuple[float, float], config: WorldConfig) -> bool:
-    return config.reach_x_m[0] <= xy[0] <= config.reach_x_m[1] and config.reach_y_m[0] <= xy[1] <= config.reach_y_m[1]
-
-
-def build_spec(scene: Scene, *, config: WorldConfig) -> mujoco.MjSpec:
-    """The cell's spec for ``scene``: robot, table, lights, cameras and the object."""
-    spec = franka.load_robot_spec(config.robot_mjcf) if config.robot_mjcf else franka.franka_spec()
-    spec.modelname = "oracle_grasp_cell"
-    _set_options(spec, config)
-    _add_room(spec)
-    _add_cameras(spec, config)
-    _add_object(spec, get_object(scene.object_name), scene)
-    return spec
-
-
-def _set_options(spec: mujoco.MjSpec, config: WorldConfig) -> None:
-    spec.option.timestep = config.timestep_s
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10.0
-    spec.visual.global_.offwidth, spec.visual.global_.offheight = config.offscreen_size
-    # Headlight, key and fill add up to ~1 on a surface facing up: colours do not wash out.
-    spec.visual.headlight.ambient = [0.2, 0.2, 0.2]
-    spec.visual.headlight.diffuse = [0.1, 0.1, 0.1]
-    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
-
-
-def _add_room(spec: mujoco.MjSpec) -> None:
-    world = spec.worldbody
-    floor_z = TABLE_TOP_Z - 0.75
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05], pos=[0, 0, floor_z],
-                   rgba=[0.55, 0.55, 0.57, 1])
-    table = world.add_body(name="table", pos=[0.35, 0.0, TABLE_TOP_Z])
-    table.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.6, 0.02], pos=[0, 0, -0.02],
-                   rgba=[0.55, 0.58, 0.60, 1], friction=[0.8, 0.01, 0.0001])
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            # Legs are scenery: nothing rests against them.
-            table.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.025, 0.025, 0.365],
-                           pos=[sx * 0.55, sy * 0.55, -0.04 - 0.365], rgba=[0.45, 0.45, 0.47, 1],
-                           contype=0, conaffinity=0, group=1)
-    for pos, diffuse in (([0.5, 0.0, 2.0], 0.5), ([-0.5, 1.0, 2.5], 0.15)):
-        direction = -np.asarray(pos) + np.array([0.5, 0.0, 0.0])
-        world.add_light(pos=pos, dir=list(direction / np.linalg.norm(direction)), castshadow=False,
-                        diffuse=[diffuse] * 3, specular=[0.1, 0.1, 0.1],
-                        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-
-
-def _add_cameras(spec: mujoco.MjSpec, config: WorldConfig) -> None:
-    cx = sum(config.reach_x_m) / 2
-    cy = sum(config.reach_y_m) / 2
-    # Image right = world −y, image up = world +x: the robot is at the bottom of the image.
-    spec.worldbody.add_camera(name="overhead", pos=[cx, cy, TABLE_TOP_Z + config.overhead_height_m],
-                              quat=_quat_from_axes((0, -1, 0), (1, 0, 0)), fovy=config.overhead_fovy_deg,
-                              resolution=list(config.overhead_size))
-    # Camera −z = hand +z (the approach direction); image up = hand +x.
-    spec.body(franka.HAND_BODY).add_camera(name="hand", pos=[0.065, 0.0, 0.035], quat=_quat_from_axes((0, 1, 0), (1, 0, 0)),
-                                           fovy=config.hand_fovy_deg, resolution=list(config.overhead_size))
-
-
-def _quat_from_axes(x_axis, y_axis) -> list[float]:
-    """The quaternion (w, x, y, z) of the frame whose x and y axes are given (z = x × y)."""
-    x, y = np.asarray(x_axis, dtype=float), np.asarray(y_axis, dtype=float)
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.column_stack([x, y, np.cross(x, y)]).ravel())
-    return quat.tolist()
-
-
-def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, scene: Scene) -> None:
-    half = scene.yaw / 2
-    body = spec.worldbody.add_body(name=OBJECT_BODY, pos=[scene.x, scene.y, TABLE_TOP_Z + _SPAWN_GAP_M],
-                                   quat=[math.cos(half), 0.0, 0.0, math.sin(half)])
-    body.add_freejoint(name=OBJECT_JOINT)
-    obj.build(body, scene.palette)
+def sim_time_ns(data: mujoco.MjData) -> int:
+    """The world's time (``data.time``, s) as the integer ns every header stamps."""
+    return int(round(data.time * 1e9))
 
 
 def annotation_to_world(grasp: GraspAnnotation, pose: Pose) -> GraspAnnotation:
@@ -261,12 +104,8 @@ class World:
             mujoco.mj_step(self.model, self.data, n)
 
     @property
-    def time_s(self) -> float:
-        return float(self.data.time)
-
-    @property
     def time_ns(self) -> int:
-        return int(round(self.data.time * 1e9))
+        return sim_time_ns(self.data)
 
     @property
     def qpos(self) -> np.ndarray:

@@ -4,11 +4,13 @@ Planning = the grasp checks, IK for the four key poses and every Ruckig
 segment of the pick (open … observe), for ground-truth grasps on every
 library object over several seeded scenes; printed as median and p95 next
 to the 20 ms target. Then picks run as fast as the CPU allows (``--realtime
-0``), once bare and once publishing SimState and ArmState on a real Zenoh
-session (a second session subscribes, so every sample is delivered), and
-the real-time factor (sim seconds per wall second) is printed for both.
+0``), once bare (the baseline) and once publishing SimState and ArmState on
+a real Zenoh session (a second session subscribes and counts what it
+receives), then a move runs at ``--realtime 1`` publishing the same: the
+real-time factor (sim seconds per wall second) and the delivered rates of
+both streams are printed side by side with their targets.
 
-    .venv/bin/python bench/bench_arm.py [--seeds 3] [--picks 8]
+    .venv/bin/python bench/bench_arm.py [--seeds 3] [--picks 8] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import socket
 import sys
 import threading
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +36,8 @@ from arm_agent.truth import annotated_grasp  # noqa: E402
 from shared.session import AgentRuntime, ZenohSettings, open_session  # noqa: E402
 
 PLAN_TARGET_MS = 20.0
+SIM_TARGET_HZ = 30.0
+ARM_TARGET_HZ = 50.0
 EXPECT = Expectation(request_id="bench", not_before_ns=0)
 
 
@@ -58,8 +63,16 @@ def bench_planning(seeds: int) -> dict[str, np.ndarray]:
     return {k: np.array(v) * 1000 for k, v in (("total", totals), ("ik", iks), ("ruckig", ruckig))}
 
 
-def run_picks(n: int, on_tick_factory) -> tuple[float, float, int]:
-    """(sim s, wall s, successes) over n picks on seeded scenes."""
+@dataclass(frozen=True, kw_only=True)
+class Run:
+    sim_s: float
+    wall_s: float
+    lifted: str = ""  # "k/n" for picks
+    rates_hz: dict[str, float] | None = None  # delivered SimState/ArmState rates, when publishing
+
+
+def run_picks(n: int, on_tick_factory) -> Run:
+    """Sim and wall time of n picks on seeded scenes, and how many lifted their object."""
     sim_s = wall_s = 0.0
     ok = 0
     names = object_names()
@@ -73,22 +86,44 @@ def run_picks(n: int, on_tick_factory) -> tuple[float, float, int]:
         wall_s += time.perf_counter() - t_wall
         sim_s += cell.sim.time_s - t_sim
         ok += out.success
-    return sim_s, wall_s, ok
+    return Run(sim_s=sim_s, wall_s=wall_s, lifted=f"{ok}/{n}")
 
 
-def bench_realtime(picks: int) -> tuple[tuple[float, float, int], tuple[float, float, int], int]:
-    bare = run_picks(picks, lambda _cell: None)
+class StreamCounter:
+    """Counts SimState and ArmState samples a second session receives, with their wall times."""
+
+    def __init__(self, session) -> None:
+        self.wall_ns: dict[str, list[int]] = {"sim": [], "arm": []}
+        self._lock = threading.Lock()
+        self._sub = session.declare_subscriber("oracle/**", self._on_sample)
+
+    def _on_sample(self, sample) -> None:
+        key = str(sample.key_expr)
+        kind = "sim" if key.startswith("oracle/sim/") else "arm" if key.startswith("oracle/arm/") else ""
+        if kind:
+            with self._lock:
+                self.wall_ns[kind].append(time.time_ns())
+
+    def reset(self) -> None:
+        with self._lock:
+            self.wall_ns = {"sim": [], "arm": []}
+
+    def rates_hz(self) -> dict[str, float]:
+        with self._lock:
+            return {k: (len(v) - 1) / ((v[-1] - v[0]) / 1e9) if len(v) > 2 else 0.0 for k, v in self.wall_ns.items()}
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def bench_realtime(picks: int, rounds: int) -> dict[str, Run]:
+    """Bare picks and the same picks publishing state (alternated, the fastest
+    round of each: the machine's other load hits both alike), then a paced
+    move publishing state."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    listener = ZenohSettings(mode="peer", listen=(endpoint,))
-    received = [0]
-    lock = threading.Lock()
-
-    def count(_sample) -> None:
-        with lock:
-            received[0] += 1
-
-    with open_session(listener) as sink:
-        sub = sink.declare_subscriber("oracle/**", count)
+    bare, published = [], []
+    with open_session(ZenohSettings(mode="peer", listen=(endpoint,))) as sink:
+        counter = StreamCounter(sink)
         settings = ZenohSettings(mode="peer", connect=(endpoint,))
         with AgentRuntime(role="arm", ident="bench", settings=settings, handle_signals=False) as rt:
             agent = ArmAgent(rt, ArmConfig(cell=CellConfig(realtime=0)))
@@ -97,9 +132,18 @@ def bench_realtime(picks: int) -> tuple[tuple[float, float, int], tuple[float, f
                 agent.cell = cell
                 return lambda _segment: agent.publish_state("picking")
 
-            published = run_picks(picks, factory)
-        sub.undeclare()
-    return bare, published, received[0]
+            for _ in range(rounds):
+                bare.append(run_picks(picks, lambda _cell: None))
+                counter.reset()
+                published.append(replace(run_picks(picks, factory), rates_hz=counter.rates_hz()))
+            counter.reset()
+            paced = replace(bench_paced(factory), rates_hz=counter.rates_hz())
+        counter.close()
+    return {"bare": _fastest(bare), "published": _fastest(published), "paced": paced}
+
+
+def _fastest(runs: list[Run]) -> Run:
+    return max(runs, key=lambda r: r.sim_s / r.wall_s)
 
 
 def free_port() -> int:
@@ -108,20 +152,21 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def bench_paced() -> tuple[float, float]:
-    """(sim s, wall s) of a there-and-back move at --realtime 1."""
+def bench_paced(on_tick_factory) -> Run:
+    """A there-and-back move at --realtime 1, publishing state."""
     cell = Cell(CellConfig(realtime=1.0))
     start = cell.sim.q()
     plan = cell.planner.builder(start, 0.08).move("out", np.array(FRANKA_HOME_Q)).move("back", start).build()
     t_sim, t_wall = cell.sim.time_s, time.perf_counter()
-    cell.run(plan)
-    return cell.sim.time_s - t_sim, time.perf_counter() - t_wall
+    cell.run(plan, on_tick=on_tick_factory(cell))
+    return Run(sim_s=cell.sim.time_s - t_sim, wall_s=time.perf_counter() - t_wall)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3, help="seeded scenes per object for planning (default 3)")
     parser.add_argument("--picks", type=int, default=8, help="picks for the real-time factor (default 8)")
+    parser.add_argument("--rounds", type=int, default=3, help="alternated bare/publishing rounds, best kept (default 3)")
     args = parser.parse_args(argv)
 
     t = bench_planning(args.seeds)
@@ -135,14 +180,20 @@ def main(argv: list[str] | None = None) -> int:
     verdict = "meets" if np.percentile(t["total"], 95) <= PLAN_TARGET_MS else "MISSES"
     print(f"  p95 {verdict} the {PLAN_TARGET_MS:.0f} ms target")
 
-    bare, published, received = bench_realtime(args.picks)
-    print(f"\nreal-time factor, --realtime 0 ({args.picks} picks, sim s / wall s)")
-    for label, (sim_s, wall_s, ok) in (("bare sim", bare), ("publishing state", published)):
-        print(f"  {label:18s} {sim_s / wall_s:7.1f}x   ({sim_s:.1f} sim s in {wall_s:.2f} wall s, {ok}/{args.picks} lifted)")
-    sim_s, wall_s = bench_paced()
-    print(f"  {'--realtime 1':18s} {sim_s / wall_s:7.3f}x   ({sim_s:.2f} sim s in {wall_s:.2f} wall s; target 1.000x)")
-    print(f"  samples delivered to a subscriber while publishing: {received} "
-          f"({received / published[1]:.0f}/s wall)")
+    runs = bench_realtime(args.picks, args.rounds)
+    print(f"\nreal-time factor, sim s / wall s ({args.picks} picks at --realtime 0, best of {args.rounds} rounds; "
+          "a 2-s move at --realtime 1)")
+    print(f"  {'':28s} {'RTF':>8s}   {'SimState':>9s} {'ArmState':>9s}")
+    rows = (("bare sim (baseline)", runs["bare"]), ("--realtime 0, publishing", runs["published"]),
+            ("--realtime 1, publishing", runs["paced"]))
+    for label, run in rows:
+        r = run.rates_hz
+        streams = f"{r['sim']:7.1f}Hz {r['arm']:7.1f}Hz" if r else f"{'-':>9s} {'-':>9s}"
+        lifted = f"   {run.lifted} lifted" if run.lifted else ""
+        print(f"  {label:28s} {run.sim_s / run.wall_s:7.2f}x   {streams}   "
+              f"({run.sim_s:.1f} sim s in {run.wall_s:.2f} wall s){lifted}")
+    print(f"  targets: SimState >= {SIM_TARGET_HZ:.0f} Hz, ArmState >= {ARM_TARGET_HZ:.0f} Hz while moving, "
+          "RTF 1.00x at --realtime 1")
     return 0
 
 

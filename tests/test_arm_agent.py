@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import replace
 
 import mujoco
@@ -20,11 +21,14 @@ import numpy as np
 import pytest
 
 from arm_agent.agent import ArmAgent, ArmConfig
-from arm_agent.cell import CellConfig
+from arm_agent.cell import Cell, CellConfig
 from arm_agent.deproject import camera_to_world
+from arm_agent.limits import ArmLimits
+from arm_agent.pick_plan import PickConfig
+from arm_agent.planner import Planner
 from arm_agent.safety import Workspace
 from arm_agent.truth import annotated_grasp
-from arm_agent.world import TABLE_TOP_Z, annotation_to_world, load_world_mjcf
+from arm_agent.world import OBSERVE_Q, TABLE_TOP_Z, annotation_to_world, load_world_mjcf
 from shared import codec
 from shared.keys import Keys
 from shared.messages import (
@@ -32,6 +36,7 @@ from shared.messages import (
 )
 from shared.session import AgentRuntime
 from tests.helpers.inbox import Inbox
+from tests.helpers.mesh_panda import write_mesh_panda
 
 KEYS = Keys()
 ARM, WORLD, CAMERA = "panda", "cell", "overhead"
@@ -73,6 +78,7 @@ class BusReasoner:
         grasp = annotated_grasp(model, data, center_world=np.array(ann.center), axis_world=np.array(ann.axis),
                                 camera=CAMERA, request_id=request.request_id, stamp_ns=state.header.stamp_ns,
                                 offset_world=offset)
+        self.last_target_xy = np.array(grasp.p_world[:2])
         return replace(grasp, **changes)
 
     def close(self) -> None:
@@ -80,28 +86,40 @@ class BusReasoner:
         self.states.close()
 
 
-def make_agent(settings, **cell_changes) -> tuple[AgentRuntime, ArmAgent]:
+def make_agent(settings, *, prepare=None, **cell_changes) -> tuple[AgentRuntime, ArmAgent]:
+    """An agent on its own session; ``prepare(cell)`` may alter the cell before the agent starts."""
     timeout = cell_changes.pop("grasp_timeout_s", 5.0)
-    cell = CellConfig(object_name="cardboard box", seed=3, realtime=0, **cell_changes)
+    cell_config = CellConfig(object_name="cardboard box", seed=3, realtime=0, **cell_changes)
+    cell = Cell(cell_config)
+    if prepare is not None:
+        prepare(cell)
     rt = AgentRuntime(role="arm", ident=ARM, settings=settings).__enter__()
-    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, cell=cell, grasp_timeout_s=timeout))
+    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, cell=cell_config, grasp_timeout_s=timeout), cell=cell)
     agent.start()
     return rt, agent
 
 
+@contextmanager
+def agent_bus(settings, session, **changes):
+    """(agent, reasoner, results, arm states, trajectories) around an agent made by :func:`make_agent`."""
+    rt, agent = make_agent(settings, **changes)
+    reasoner = BusReasoner(session)
+    inboxes = [Inbox(session, KEYS.arm_result(ARM), PickResult), Inbox(session, KEYS.arm_state(ARM), ArmState),
+               Inbox(session, KEYS.arm_trajectory(ARM), Trajectory)]
+    try:
+        reasoner.wait_ready()
+        yield (agent, reasoner, *inboxes)
+    finally:
+        for inbox in (reasoner, *inboxes):
+            inbox.close()
+        agent.close()
+        rt.__exit__(None, None, None)
+
+
 @pytest.fixture
 def bus(client_settings, client_session):
-    rt, agent = make_agent(client_settings)
-    reasoner = BusReasoner(client_session)
-    results = Inbox(client_session, KEYS.arm_result(ARM), PickResult)
-    arm_states = Inbox(client_session, KEYS.arm_state(ARM), ArmState)
-    trajectories = Inbox(client_session, KEYS.arm_trajectory(ARM), Trajectory)
-    reasoner.wait_ready()
-    yield agent, reasoner, results, arm_states, trajectories
-    for inbox in (reasoner, results, arm_states, trajectories):
-        inbox.close()
-    agent.close()
-    rt.__exit__(None, None, None)
+    with agent_bus(client_settings, client_session) as parts:
+        yield parts
 
 
 def command(session, name: str, **fields) -> None:
@@ -141,8 +159,14 @@ def test_pick_over_the_bus_succeeds(bus, client_session) -> None:
     assert result.lift_height_m >= 0.08
     assert result.object_name == "cardboard box"
     assert result.timings_s["plan"] + result.timings_s["ik"] < 0.05
-    # The plan was published before it ran: its first sample is where the arm was.
-    assert traj.header.stamp_ns <= result.header.stamp_ns
+    assert {"observe", "wait_grasp", "ik", "plan", "execute_wall", "execute_sim", "total"} <= set(result.timings_s)
+    assert result.timings_s["execute_sim"] > PickConfig().hold_s  # the hold alone is 2 s of sim time
+    assert np.linalg.norm(np.array(result.p_world[:2]) - reasoner.last_target_xy) < 0.01
+    # The plan was published before it ran: before the first ArmState that moved, from where the arm was.
+    _, first_moving, _ = arm_states.wait_for(lambda _k, s, _kind: s.mode == "picking" and np.abs(s.dq).max() > 1e-3)
+    assert traj.header.stamp_ns <= first_moving.header.stamp_ns
+    assert traj.header.wall_ns <= first_moving.header.wall_ns
+    np.testing.assert_allclose(traj.q[0], OBSERVE_Q, atol=0.01)
 
 
 def test_state_rates(bus, client_session) -> None:
@@ -226,31 +250,34 @@ def test_refused_grasps_never_move_the_arm(bus, client_session, case: str) -> No
 
 def test_unreachable_grasp_is_refused_by_ik(client_settings, client_session) -> None:
     # A workspace wider than the arm's reach lets the point through to IK.
-    rt, agent = make_agent(client_settings, workspace=Workspace(
-        x_range=(0.2, 1.0), y_range=(-0.5, 0.5), table_z=TABLE_TOP_Z, reach_m=2.0))
-    reasoner = BusReasoner(client_session)
-    results = Inbox(client_session, KEYS.arm_result(ARM), PickResult)
-    arm_states = Inbox(client_session, KEYS.arm_state(ARM), ArmState)
-    trajectories = Inbox(client_session, KEYS.arm_trajectory(ARM), Trajectory)
-    try:
-        reasoner.wait_ready()
-        result, q_before, q_after = _refusal((agent, reasoner, results, arm_states, trajectories), client_session,
-                                             "far", lambda r, q: r.grasp_for(q, target_xy=(0.92, 0.0)))
-        assert result.status == "refused" and result.reason.startswith("ik:"), result.reason
-        np.testing.assert_allclose(q_after, q_before, atol=1e-4)
-    finally:
-        for inbox in (reasoner, results, arm_states, trajectories):
-            inbox.close()
-        agent.close()
-        rt.__exit__(None, None, None)
+    wide = Workspace(x_range=(0.2, 1.0), y_range=(-0.5, 0.5), table_z=TABLE_TOP_Z, reach_m=2.0)
+    with agent_bus(client_settings, client_session, workspace=wide) as parts:
+        result, q_before, q_after = _refusal(parts, client_session, "far",
+                                             lambda r, q: r.grasp_for(q, target_xy=(0.92, 0.0)))
+    assert result.status == "refused" and result.reason.startswith("ik:"), result.reason
+    np.testing.assert_allclose(q_after, q_before, atol=1e-4)
+
+
+def _narrow_joint1(cell: Cell) -> None:
+    # IK keeps its solutions inside Franka's ranges, so only a planner with a
+    # narrower range than IK's can be handed a plan that breaks one: joint 1
+    # held to ±0.05 rad around the observe pose stands for any such plan.
+    lower, upper = list(cell.limits.q_lower), list(cell.limits.q_upper)
+    lower[0], upper[0] = -0.05, 0.05
+    cell.planner = Planner(ArmLimits(q_lower=tuple(lower), q_upper=tuple(upper), speed=cell.limits.speed))
+
+
+def test_plan_that_would_break_a_joint_limit_is_refused(client_settings, client_session) -> None:
+    with agent_bus(client_settings, client_session, prepare=_narrow_joint1) as parts:
+        result, q_before, q_after = _refusal(parts, client_session, "limit",
+                                             lambda r, q: r.grasp_for(q, target_xy=(0.5, 0.18)))
+    assert result.status == "refused" and result.reason.startswith("limits:"), result.reason
+    assert "joint1" in result.reason
+    np.testing.assert_allclose(q_after, q_before, atol=1e-4)
 
 
 def test_late_grasp_times_out_then_is_refused_for_its_deadline(client_settings, client_session) -> None:
-    rt, agent = make_agent(client_settings, grasp_timeout_s=0.5)
-    reasoner = BusReasoner(client_session)
-    results = Inbox(client_session, KEYS.arm_result(ARM), PickResult)
-    arm_states = Inbox(client_session, KEYS.arm_state(ARM), ArmState)
-    try:
+    with agent_bus(client_settings, client_session, grasp_timeout_s=0.5) as (_, reasoner, results, arm_states, _t):
         q_before = latest_q(arm_states)
         command(client_session, "pick", request_id="late", camera=CAMERA)
         _, request, _ = reasoner.requests.get()
@@ -260,11 +287,6 @@ def test_late_grasp_times_out_then_is_refused_for_its_deadline(client_settings, 
         late = result_for(results, "late")
         assert late.status == "refused" and late.reason.startswith("deadline:"), late.reason
         np.testing.assert_allclose(latest_q(arm_states), q_before, atol=1e-4)
-    finally:
-        for inbox in (reasoner, results, arm_states):
-            inbox.close()
-        agent.close()
-        rt.__exit__(None, None, None)
 
 
 def test_malformed_payloads_are_counted_and_dropped(bus, client_session) -> None:
@@ -301,6 +323,13 @@ def test_stop_halts_a_pick_in_motion(bus, client_session) -> None:
     np.testing.assert_allclose(still.q, later.q, atol=1e-3)
     _, traj, _ = trajectories.wait_for(lambda _k, t, _kind: t.request_id == "s1")
     assert np.abs(np.array(still.q) - traj.q[-1]).max() > 0.05
+    # "home" brings it back to the observe pose, with a plan of its own published first.
+    command(client_session, "home")
+    _, home, _ = trajectories.wait_for(lambda _k, t, _kind: t.request_id == "" and t.segments[-1] == "observe")
+    np.testing.assert_allclose(home.q[0], still.q, atol=1e-3)
+    _, idle, _ = arm_states.wait_for(
+        lambda _k, s, _kind: s.mode == "idle" and s.header.stamp_ns > still.header.stamp_ns)
+    np.testing.assert_allclose(idle.q, OBSERVE_Q, atol=0.01)
 
 
 def state_after(arm_states: Inbox, stamp_ns: int) -> ArmState:
@@ -344,20 +373,23 @@ def test_auto_runs_picks_on_new_scenes(bus, client_session) -> None:
     assert len({first.model_id, *seen}) == 3
 
 
-def test_cli_process_serves_the_cell_and_stops_on_sigterm(zenoh_router, client_session) -> None:
+def test_cli_process_serves_the_cell_and_stops_on_sigterm(zenoh_router, client_session, tmp_path) -> None:
     from tests.conftest import REPO, agent_env
 
     reasoner = BusReasoner(client_session)
+    robot = write_mesh_panda(tmp_path)  # --robot-mjcf: a mesh model in place of the bundled one
     proc = subprocess.Popen(
         [sys.executable, "-m", "arm_agent", "--mode", "client", "--connect", zenoh_router.endpoint,
-         "--realtime", "0", "--object", "kettle", "--seed", "4"],
+         "--realtime", "0", "--object", "kettle", "--seed", "4", "--robot-mjcf", str(robot)],
         cwd=REPO, env=agent_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )
     try:
         _, state, _ = reasoner.states.get(timeout_s=60.0)
-        model, _ = reasoner.model()
+        model, remote = reasoner.model()
         assert model.object_name == "kettle" and model.model_id == state.model_id
-        assert "hand" in model.cameras and "overhead" in model.cameras
+        assert model.cameras == ["overhead", "hand"] and model.annotations[0].label == "handle"
+        # The mesh travels with the model: the renderer compiled it from the reply alone.
+        assert remote.nmesh == 1 and list(model.assets) == ["robot_mesh0_hand.obj"]
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=20) == 0, proc.stderr.read()
     finally:
@@ -371,3 +403,17 @@ def test_cli_rejects_an_unknown_object() -> None:
     from arm_agent.cli import main
 
     assert main(["--object", "teapot"]) == 2
+
+
+def test_cli_runs_in_real_time_by_default_and_as_fast_as_possible_with_realtime_0(tmp_path) -> None:
+    from arm_agent.cli import build_parser, config_from_args
+
+    default = config_from_args(build_parser().parse_args([]))
+    assert default.cell.realtime == 1.0 and default.cell.robot_mjcf is None
+    robot = write_mesh_panda(tmp_path)
+    fast = config_from_args(build_parser().parse_args(
+        ["--realtime", "0", "--speed", "0.3", "--object", "mug", "--robot-mjcf", str(robot)]))
+    assert (fast.cell.realtime, fast.cell.speed, fast.cell.object_name) == (0.0, 0.3, "mug")
+    assert fast.cell.robot_mjcf == str(robot)
+    with pytest.raises(SystemExit):  # argparse names the missing file and what the model needs
+        build_parser().parse_args(["--robot-mjcf", str(tmp_path / "none.xml")])

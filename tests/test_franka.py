@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from arm_agent import franka
+from tests.helpers.mesh_panda import write_mesh_panda
 
 
 @pytest.fixture(scope="module")
@@ -105,22 +106,11 @@ def test_loader_reports_an_unreadable_file(tmp_path):
 
 def test_loader_carries_mesh_files_as_assets(tmp_path):
     # The bundled model with its hand drawn by a mesh in a sub-folder, as Menagerie lays out its files.
-    (tmp_path / "assets").mkdir()
-    corners = [(x, y, z) for x in (-0.02, 0.02) for y in (-0.02, 0.02) for z in (0.0, 0.04)]
-    faces = [(1, 2, 4), (1, 4, 3), (5, 7, 8), (5, 8, 6), (1, 5, 6), (1, 6, 2),
-             (3, 4, 8), (3, 8, 7), (1, 3, 7), (1, 7, 5), (2, 6, 8), (2, 8, 4)]
-    obj = "".join(f"v {x} {y} {z}\n" for x, y, z in corners) + "".join(f"f {a} {b} {c}\n" for a, b, c in faces)
-    (tmp_path / "assets" / "hand.obj").write_text(obj)
-    xml = franka.franka_mjcf()
-    head, rest = xml.split("\n", 1)
-    hand_open = next(line for line in rest.splitlines() if '<body name="hand"' in line)
-    rest = rest.replace(hand_open, hand_open + '<geom type="mesh" mesh="hand_mesh" contype="0" conaffinity="0"/>')
-    path = tmp_path / "panda.xml"
-    path.write_text(f'{head}\n<compiler meshdir="assets"/><asset><mesh name="hand_mesh" file="hand.obj"/></asset>\n{rest}')
-    loaded = franka.load_robot_spec(path)
+    loaded = franka.load_robot_spec(write_mesh_panda(tmp_path))
     model = loaded.compile()
     assert model.nmesh == 1
     assert list(loaded.assets) == ["robot_mesh0_hand.obj"]
+    assert [model.actuator(i).name for i in range(model.nu)] == [*franka.ARM_ACTUATORS, franka.GRIPPER_ACTUATOR]
     # The export compiles from memory alone: no file is needed beside it.
     remote = mujoco.MjModel.from_xml_string(loaded.to_xml(), dict(loaded.assets))
     assert remote.nmesh == 1

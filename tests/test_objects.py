@@ -9,7 +9,7 @@ import pytest
 
 from arm_agent import franka
 from arm_agent.objects import LIBRARY, get_object, object_names
-from arm_agent.objects.base import MAX_GRASP_WIDTH_M, MAX_MASS_KG, MIN_MASS_KG
+from arm_agent.objects.base import MAX_GRASP_WIDTH_M, MAX_MASS_KG, MIN_MASS_KG, ObjectSpec, box, grasp
 from arm_agent.world import OBJECT_BODY, TABLE_TOP_Z, World
 from shared.errors import ConfigError
 
@@ -172,3 +172,33 @@ def test_every_annotation_is_pickable_top_down(world, name, seed):
         assert lift > 0.10, grasp.label
         assert width == pytest.approx(grasp.width_m, abs=0.004), grasp.label
         assert world.model.body(OBJECT_BODY).id >= 0
+
+
+def test_a_part_coloured_from_outside_the_palette_or_an_object_with_nothing_to_touch_is_refused():
+    hold = (grasp("g", (0.0, 0.0, 0.01), 0.02),)
+    with pytest.raises(ValueError, match=r"colours \['red'\] missing from its palette"):
+        ObjectSpec(name="x", description="d", grasps=hold, palette={"blue": (0.0, 0.0, 1.0, 1.0)},
+                   parts=(box("red", half=(0.01, 0.01, 0.01), pos=(0.0, 0.0, 0.01), mass=0.1),))
+    with pytest.raises(ValueError, match="at least one part with mass"):
+        ObjectSpec(name="x", description="d", grasps=hold, palette={"blue": (0.0, 0.0, 1.0, 1.0)},
+                   parts=(box("blue", half=(0.01, 0.01, 0.01), pos=(0.0, 0.0, 0.01), mass=0.0),))
+
+
+@pytest.mark.parametrize("name", object_names())
+def test_the_footprint_covers_every_geom_of_the_built_object(name):
+    # Scenes are placed by the footprint: it must hold all the object shows.
+    obj = get_object(name)
+    spec = mujoco.MjSpec()
+    obj.build(spec.worldbody.add_body(name="o"), obj.palette)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    lo, hi = obj.footprint_xy().min(axis=0), obj.footprint_xy().max(axis=0)
+    for g in range(model.ngeom):
+        centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+        R = data.geom_xmat[g].reshape(3, 3)
+        corners = (centre + np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half)
+        xy = (corners @ R.T + data.geom_xpos[g])[:, :2]
+        # A tilted capsule's bounding box sticks out of the capsule by up to (√2 − 1)·radius.
+        slack = (np.sqrt(2) - 1) * model.geom_size[g, 0] if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0
+        assert np.all(xy >= lo - slack - 1e-6) and np.all(xy <= hi + slack + 1e-6), g

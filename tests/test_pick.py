@@ -19,6 +19,7 @@ from arm_agent.safety import Expectation, GraspRefused, vet
 from arm_agent.truth import annotated_grasp, camera_frame, object_extent, off_object_point
 from arm_agent.world import OBJECT_BODY, OBSERVE_Q, TABLE_TOP_Z
 from shared.messages import replace
+from tests.helpers.mesh_panda import write_mesh_panda
 
 EXPECT = Expectation(request_id="t", not_before_ns=0)
 
@@ -56,7 +57,11 @@ def off_object_offset(cell: Cell) -> np.ndarray:
 @pytest.mark.parametrize("name", object_names())
 def test_pick_at_the_annotated_grasp_succeeds(name: str) -> None:
     cell = ready_cell(name, seed=0)
-    outcome = pick(cell, truth_grasp(cell))
+    grasp = truth_grasp(cell)
+    planned = cell.plan_pick(vet(grasp, expect=EXPECT, workspace=cell.workspace, arrived_wall_ns=time.time_ns()))
+    _, q, _ = planned.plan.sampled(rate_hz=250.0)
+    assert np.all(q >= cell.limits.lower) and np.all(q <= cell.limits.upper)  # every sample within Franka's ranges
+    outcome = pick(cell, grasp)
     assert outcome.success, f"{name}: {outcome.reason}"
     assert outcome.lift_height_m >= 0.08
     assert cell.at_observe()  # released and back at the observe pose
@@ -173,3 +178,25 @@ def test_camera_frame_round_trip() -> None:
     assert p_world[2] == pytest.approx(frame.T_world_camera.p[2] - 0.9)  # looking straight down
     corners = object_extent(cell.world.model, cell.world.data, OBJECT_BODY)
     assert corners[:, 2].min() > TABLE_TOP_Z - 0.005
+
+
+@pytest.mark.parametrize("robot", ["bundled", "mesh"])
+def test_hand_camera_observe_pose_looks_down_with_image_up_along_world_x(robot: str, tmp_path) -> None:
+    # Joint 7 is half a turn from home there: a model that differs only by
+    # rounding (a user's mesh model) must find the same pose.
+    mjcf = str(write_mesh_panda(tmp_path)) if robot == "mesh" else None
+    cell = Cell(CellConfig(object_name="mug", realtime=0, robot_mjcf=mjcf))
+    cell.world.set_arm(cell.observe_q("hand"), gripper_width_m=0.08)
+    R = cell.world.data.cam_xmat[cell.world.model.camera("hand").id].reshape(3, 3)
+    np.testing.assert_allclose(R[:, 2], [0.0, 0.0, 1.0], atol=1e-2)  # it looks along its −z: straight down
+    np.testing.assert_allclose(R[:, 1], [1.0, 0.0, 0.0], atol=1e-2)  # image up is world +x
+
+
+def test_realtime_paces_the_sim_to_the_wall_clock_and_zero_runs_free() -> None:
+    for realtime in (1.0, 0.0):
+        cell = Cell(CellConfig(object_name="mug", realtime=realtime))
+        run = cell.run(cell.planner.builder(cell.sim.q(), 0.08).hold("wait", 0.3).build())
+        if realtime:
+            assert run.wall_s >= 0.95 * run.duration_s  # never ahead of the wall clock
+        else:
+            assert run.wall_s < 0.5 * run.duration_s  # as fast as the CPU allows

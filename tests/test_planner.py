@@ -51,19 +51,35 @@ def max_abs_derivatives(plan, dt: float = 1e-3) -> tuple[np.ndarray, np.ndarray,
     return np.abs(v).max(axis=0), np.abs(a).max(axis=0), jerk.max(axis=0)
 
 
-@pytest.mark.parametrize("seed", range(5))
-def test_every_sample_within_franka_limits(seed: int) -> None:
-    planner = Planner(ArmLimits(speed=1.0))
+@pytest.mark.parametrize(("seed", "speed"), [(0, 1.0), (1, 1.0), (2, 1.0), (3, 0.5), (4, 0.3)])
+def test_every_sample_within_franka_limits_times_the_speed_factor(seed: int, speed: float) -> None:
+    planner = Planner(ArmLimits(speed=speed))
     plan = pick_like_plan(planner, np.random.default_rng(seed))
     limits = planner.limits
     t, q, w = plan.sampled(rate_hz=500.0)
     assert np.all(q >= limits.lower - 1e-9) and np.all(q <= limits.upper + 1e-9)
     assert np.all((w >= 0.0) & (w <= limits.gripper_width_max_m + 1e-9))
     v, a, j = max_abs_derivatives(plan)
-    assert np.all(v <= np.array(limits.dq_max) * (1 + 1e-6))
-    assert np.all(a <= np.array(limits.ddq_max) * (1 + 1e-6))
+    # Time scaling by the speed factor s: velocity × s, acceleration × s², jerk × s³.
+    assert np.all(v <= np.array(limits.dq_max) * speed * (1 + 1e-6))
+    assert np.all(a <= np.array(limits.ddq_max) * speed**2 * (1 + 1e-6))
     # Differencing a piecewise-linear acceleration never exceeds its slope.
-    assert np.all(j <= np.array(limits.dddq_max) * (1 + 1e-3))
+    assert np.all(j <= np.array(limits.dddq_max) * speed**3 * (1 + 1e-3))
+    # At full speed some joint uses its full velocity: the limits are Franka's, not a timid guess.
+    if speed == 1.0:
+        assert np.any(v >= 0.99 * np.array(limits.dq_max))
+
+
+def test_segments_are_single_point_to_point_sections_and_the_gripper_plans_alone() -> None:
+    # No waypoints handed to Ruckig (the PyPI wheel sends those to a remote
+    # service): every segment's trajectory is one section; the gripper has its
+    # own one-DoF trajectory, so the arm is never synchronised to it.
+    plan = pick_like_plan(Planner(), np.random.default_rng(2))
+    for seg in plan.segments:
+        for traj, dof in ((seg.arm, 7), (seg.gripper, 1)):
+            if traj is not None:
+                assert len(traj.profiles) == 1 and len(traj.intermediate_durations) == 1
+                assert traj.degrees_of_freedom == dof
 
 
 def test_segments_chain_at_rest_and_are_continuous() -> None:

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import mujoco
 import numpy as np
 import pytest
 
 from arm_agent import franka
 from arm_agent.objects import object_names
+from arm_agent.truth import object_extent
 from arm_agent.world import (CAMERAS, OBJECT_BODY, OBSERVE_Q, TABLE_TOP_Z, World, WorldConfig, draw_scene,
                              load_world_mjcf)
 from shared.codec import decode, encode
 from shared.errors import ConfigError
 from shared.messages import SimModel, SimState
+from tests.helpers.mesh_panda import write_mesh_panda
 
 CONFIG = WorldConfig()
 
@@ -100,7 +103,8 @@ def test_model_has_the_cameras_offscreen_buffer_and_grasp_contact_settings(world
     model = world.model
     assert [model.camera(i).name for i in range(model.ncam)] == list(CAMERAS)
     assert model.vis.global_.offwidth >= 1280 and model.vis.global_.offheight >= 960
-    assert tuple(model.cam_resolution[model.camera("overhead").id]) == CONFIG.overhead_size
+    for camera in CAMERAS:  # 640 x 480 by default, both
+        assert tuple(model.cam_resolution[model.camera(camera).id]) == CONFIG.overhead_size == (640, 480)
     assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     assert model.opt.impratio == 10.0 and 0.001 <= model.opt.timestep <= 0.002
@@ -133,6 +137,17 @@ def test_overhead_camera_looks_down_and_sees_the_whole_reach_box(world):
     assert np.ptp(pixels[:, 0]) > 0.5 * w and np.ptp(pixels[:, 1]) > 0.4 * h
     # The robot base is at the bottom of the image.
     assert _pixel(world, "overhead", (0.2, 0.0, TABLE_TOP_Z))[1] > h
+
+
+@pytest.mark.parametrize("name", object_names())
+def test_the_whole_object_is_inside_the_overhead_image(world, name):
+    # Grasp centres in reach are not enough: a frying pan's rim or a brush's
+    # head cut by the image edge is an object the reasoner cannot see whole.
+    w, h = CONFIG.overhead_size
+    for seed in range(0, 40, 3):
+        world.reset(seed=seed, object_name=name)
+        pixels = np.array([_pixel(world, "overhead", c) for c in object_extent(world.model, world.data, OBJECT_BODY)])
+        assert np.all((pixels[:, 0] >= 0) & (pixels[:, 0] <= w) & (pixels[:, 1] >= 0) & (pixels[:, 1] <= h)), seed
 
 
 def test_hand_camera_looks_along_the_approach_direction(world):
@@ -170,11 +185,16 @@ def test_config_errors_name_the_allowed_values():
         World(seed=0, object_name="anvil")
 
 
-def test_a_robot_model_file_replaces_the_bundled_one(tmp_path):
-    path = tmp_path / "panda.xml"
-    path.write_text(franka.franka_mjcf())
+def test_a_mesh_robot_model_replaces_the_bundled_one_and_travels_in_the_export(tmp_path):
+    path = write_mesh_panda(tmp_path)
+    # Menagerie's model carries a keyframe sized for the robot alone; the cell adds the object's joint.
+    path.write_text(path.read_text().replace(
+        "</mujoco>", '<keyframe><key name="home" qpos="0 0 0 -1.57 0 1.57 -0.785 0.04 0.04"/></keyframe></mujoco>'))
     world = World(WorldConfig(robot_mjcf=str(path)), seed=1)
-    assert world.model.nq == 16 and world.model.body(OBJECT_BODY).id >= 0
+    assert world.model.nq == 16 and world.model.nmesh == 1 and world.model.body(OBJECT_BODY).id >= 0
+    sim_model = decode(encode(world.to_sim_model("sim")), SimModel)
+    remote = load_world_mjcf(sim_model.mjcf, sim_model.assets)  # no file needed on the renderer's machine
+    assert remote.nmesh == 1 and remote.nq == world.model.nq
     with pytest.raises(ConfigError, match="no such file"):
         WorldConfig(robot_mjcf=str(tmp_path / "none.xml"))
 
@@ -186,3 +206,26 @@ def test_world_time_runs_on_across_resets():
     t_first = world.time_ns
     world.reset(seed=1)
     assert world.time_ns > t_first
+
+
+def test_every_object_stands_out_from_the_table_in_the_overhead_view(world):
+    # What a person or an oracle looks at: the object's pixels must differ from
+    # the table's colour (CIELAB ΔE; ~2 is barely visible, > 15 is plain).
+    for name in object_names():
+        world.reset(seed=0, object_name=name)
+        with mujoco.Renderer(world.model, 120, 160) as renderer:  # a new scene is a new model
+            renderer.update_scene(world.data, camera="overhead")
+            rgb = renderer.render().copy()
+            renderer.enable_segmentation_rendering()
+            renderer.update_scene(world.data, camera="overhead")
+            seg = renderer.render()
+        geom = np.where(seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM, seg[..., 0], -1)
+        on_object = (geom >= 0) & (world.model.geom_bodyid[geom] == world.model.body(OBJECT_BODY).id)
+        on_table = geom == world.model.geom("table_top").id
+        lab = cv2.cvtColor(rgb.astype(np.float32) / 255.0, cv2.COLOR_RGB2LAB)
+        table = np.median(lab[on_table], axis=0)
+        delta = np.linalg.norm(lab[on_object] - table, axis=1)
+        assert on_object.sum() > 20, name
+        assert np.median(delta) > 15.0, f"{name}: median ΔE {np.median(delta):.1f} from the table"
+        # Lit, not washed out: the table is neither dark nor white.
+        assert 35.0 < table[0] < 85.0, f"table lightness L* {table[0]:.0f}"
