@@ -42,13 +42,15 @@ class _Mailbox:
     reported at once rather than as a timeout."""
 
     def __init__(self, watchdog: Callable[[], None]) -> None:
-        self._items: list[Any] = []
+        self._items: list[Any] = []  # not yet taken by a wait
+        self._latest: Any | None = None  # the newest ever received, taken or not
         self._cond = threading.Condition()
         self._watchdog = watchdog
 
     def put(self, _key: str, msg: Any) -> None:
         with self._cond:
             self._items.append(msg)
+            self._latest = msg
             del self._items[:-256]  # bounded: only recent messages matter
             self._cond.notify_all()
 
@@ -67,8 +69,9 @@ class _Mailbox:
                 self._watchdog()
 
     def latest(self) -> Any | None:
+        """The newest message received, whether a wait took it or not."""
         with self._cond:
-            return self._items[-1] if self._items else None
+            return self._latest
 
 
 class CellClient:
@@ -135,5 +138,7 @@ class CellClient:
         return self.grasps.wait(lambda g: g.request_id == request_id, timeout_s, f"Grasp for {request_id}")
 
     def latest_state(self, *, timeout_s: float = 10.0) -> SimState:
-        return self.states.wait(lambda s: True, timeout_s, "SimState") if self.states.latest() is None else self.states.latest()
+        """The newest SimState, waiting for a first one if none came yet."""
+        latest = self.states.latest()
+        return latest if latest is not None else self.states.wait(lambda s: True, timeout_s, "SimState")
 

@@ -107,7 +107,7 @@ class PickLine:
     def text(self, total: int) -> str:
         grasp = (f"grasp ({self.pixel[0]:.0f}, {self.pixel[1]:.0f}) {self.angle_deg:+.0f}°"
                  if self.pixel is not None else "no grasp")
-        times = f"reason {_fmt_s(self.grasp_s)} (LMM {_fmt_s(self.oracle_s)}), plan {_fmt_ms(self.plan_s)}"
+        times = f"reason {_fmt_s(self.grasp_s)} (oracle {_fmt_s(self.oracle_s)}), plan {_fmt_ms(self.plan_s)}"
         verdict = "SUCCESS" if self.success else f"{self.status.upper()}: {self.reason}"
         return f"pick {self.index}/{total}  {self.object_name:<16} {grasp:<26} {times}  lift {self.lift_m * 100:.1f} cm  {verdict}"
 
