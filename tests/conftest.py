@@ -4,7 +4,6 @@ sessions connected to it (FIELD-NOTES: scouting off, explicit endpoints)."""
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -12,16 +11,11 @@ from pathlib import Path
 
 import pytest
 
+from shared.cell.launcher import free_port
 from shared.session import ZenohSettings, open_session
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("MUJOCO_GL", "egl")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @dataclass
