@@ -29,6 +29,7 @@ def test_eval_one_object_with_ablations(tmp_path):
     assert "ETA" in proc.stderr
     assert (tmp_path / "results.md").read_text().startswith("# ORACLE-Grasp eval")
     assert (tmp_path / "figure-sheet.png").stat().st_size > 0
+    assert (tmp_path / "k-sweep.png").stat().st_size > 0
     trials = (tmp_path / "trials.jsonl").read_text().splitlines()
     assert len(trials) == 1 + 4 + 4  # full pick + ablations + K sweep
 

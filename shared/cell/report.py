@@ -119,12 +119,49 @@ def figure_sheet(tiles: dict[str, bytes], *, columns: int = 4, tile_w: int = 320
     return np.vstack(rows)
 
 
+def k_sweep_plot(k_sweep: dict[str, Any], *, size: tuple[int, int] = (360, 260)) -> np.ndarray:
+    """The paper's figure of error and runtime against K: two small line charts side by side."""
+    ks = sorted(int(k[2:]) for k in k_sweep)
+    panels = []
+    for metric, title in (("NRMSE x1e2", "position NRMSE x100"), ("runtime_s", "runtime per grasp (s)")):
+        values = [k_sweep[f"K={k}"][metric]["mean"] for k in ks]
+        panels.append(_line_chart(ks, values, title, size))
+    return np.hstack(panels)
+
+
+def _line_chart(xs: list[int], ys: list[float], title: str, size: tuple[int, int]) -> np.ndarray:
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    left, right, top, bottom = 50, 15, 30, 35
+    finite = [y for y in ys if np.isfinite(y)] or [0.0]
+    lo, hi = 0.0, max(finite) * 1.15 or 1.0
+    def px(x: float, y: float) -> tuple[int, int]:
+        fx = (x - xs[0]) / max(xs[-1] - xs[0], 1)
+        return int(left + fx * (w - left - right)), int(h - bottom - (y - lo) / (hi - lo) * (h - top - bottom))
+    cv2.rectangle(img, (left, top), (w - right, h - bottom), (200, 200, 200), 1)
+    pairs = [(x, y) for x, y in zip(xs, ys) if np.isfinite(y)]
+    pts = [px(x, y) for x, y in pairs]
+    for a, b in zip(pts, pts[1:]):
+        cv2.line(img, a, b, (180, 90, 30), 2, cv2.LINE_AA)
+    for (_, y), p in zip(pairs, pts):
+        cv2.circle(img, p, 4, (180, 90, 30), -1, cv2.LINE_AA)
+        cv2.putText(img, f"{y:.2f}" if hi < 10 else f"{y:.1f}", (p[0] - 14, p[1] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (60, 60, 60), 1, cv2.LINE_AA)
+    for x in xs:
+        cv2.putText(img, str(x), (px(x, lo)[0] - 4, h - bottom + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, "K (GRP queries)", (w // 2 - 50, h - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, title, (left, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
 def write(out: Path, rows: list, res: dict[str, Any], tiles: dict[str, bytes]) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "results.json", "markdown": out / "results.md", "trials": out / "trials.jsonl"}
     paths["json"].write_text(json.dumps(res, indent=2, default=float))
     paths["markdown"].write_text(markdown(res))
     paths["trials"].write_text("".join(json.dumps(asdict(r)) + "\n" for r in rows))
+    if res.get("k_sweep"):
+        paths["k_sweep"] = out / "k-sweep.png"
+        cv2.imwrite(str(paths["k_sweep"]), k_sweep_plot(res["k_sweep"]))
     if tiles:
         paths["sheet"] = out / "figure-sheet.png"
         cv2.imwrite(str(paths["sheet"]), figure_sheet(tiles))
