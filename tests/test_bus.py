@@ -81,3 +81,41 @@ def test_malformed_counter_logs_once_per_key_then_rate_limits(caplog):
     assert counter.counts() == {"oracle/a": 50, "oracle/b": 1}
     assert [r.getMessage().split(" (")[0] for r in caplog.records] == [
         "dropped malformed sample on oracle/a", "dropped malformed sample on oracle/b"]
+
+
+def test_clients_resume_quickly_after_a_router_restart():
+    # The cell's retry settings (CELL_RETRY) cap the reconnect backoff at 250 ms;
+    # Zenoh's default caps at 4 s. Declarations come back by themselves.
+    import queue
+    import time
+
+    from shared.session import ZenohSettings, open_session
+    from tests.conftest import free_port, start_router
+
+    port = free_port()
+    router = start_router(port)
+    settings = ZenohSettings(mode="client", connect=(f"tcp/127.0.0.1:{port}",))
+    got: queue.Queue = queue.Queue()
+    with open_session(settings) as sub_side, open_session(settings) as pub_side:
+        sub = sub_side.declare_subscriber("oracle/test/restart", lambda s: got.put(s.payload.to_bytes()))
+
+        def flowing(within_s: float) -> float:
+            start = time.monotonic()
+            while time.monotonic() - start < within_s:
+                pub_side.put("oracle/test/restart", b"x")
+                try:
+                    got.get(timeout=0.05)
+                    return time.monotonic() - start
+                except queue.Empty:
+                    continue
+            raise AssertionError(f"nothing arrived within {within_s} s")
+
+        flowing(5.0)
+        router.stop()
+        time.sleep(3.0)  # the outage itself (not a synchronisation): long enough for a default backoff to reach 4 s
+        router = start_router(port)
+        try:
+            assert flowing(5.0) < 1.0
+        finally:
+            sub.undeclare()
+            router.stop()
