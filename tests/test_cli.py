@@ -40,3 +40,11 @@ def test_bad_flags_give_one_clear_line():
     out = cli("reasoner", "--mode", "client")
     assert out.returncode != 0
     assert "--connect" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_input_errors_are_caught_before_the_cell_starts(tmp_path):
+    out = cli("replay", str(tmp_path / "missing.mcap"))
+    assert out.returncode != 0 and "missing.mcap: no such file" in out.stderr and "on the bus" not in out.stderr
+    for args, text in ((("eval", "--trials", "0"), "--trials 0"), (("demo", "--picks", "0"), "--picks 0")):
+        out = cli(*args, "--out", str(tmp_path / "o"))
+        assert out.returncode == 2 and text in out.stderr

@@ -166,7 +166,10 @@ def default_out(command: str) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.picks < 1:
+        parser.error(f"--picks {args.picks}: expected at least 1")
     setup_logging(args.verbose - 1)  # the agents' own logs go to OUT/logs
     out = args.out or default_out("demo")
     record = None if args.no_record else (args.record or out / "cell.mcap")

@@ -1,8 +1,9 @@
 """``oracle-grasp eval``: the paper's tables on the simulated object library.
 
-For every object and trial: a seeded scene, then (with ``--ablation``) one
-grasp request per method variant on that same scene — no motion, so they all
-see the same frame — and finally a real pick with the full method, whose
+For every object and trial: a seeded scene (a seed of its own, see
+:func:`scene_seed`), then (with ``--ablation``) one grasp request per method
+variant on that same scene — no motion, so they all see the same frame — and
+finally a real pick with the full method, whose
 grasp is the "full" row and whose result is the success rate. Errors are
 measured against the scene's ground-truth grasp annotations, the stand-in
 for the paper's human annotators.
@@ -37,6 +38,8 @@ ABLATIONS: dict[str, GraspOptions] = {
     "no_scp": GraspOptions(scene_context=False),
 }
 K_SWEEP = (3, 4, 5, 6)
+# Scene seed of trial t of the library's object i: --seed + 100·t + i, as bench/bench_oracles.py.
+SEED_STRIDE = 100
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,6 +75,14 @@ def score(grasp: Grasp, hint: SceneHint, **ident) -> Trial:
         ori_err_deg=axis_error_deg(grasp.angle_rad, anns[i_px].angle_rad), stopped_early=grasp.stopped_early,
         queries=grasp.queries, runtime_s=grasp.timings_s.get("total"), **ident,
     )
+
+
+def scene_seed(*, base: int, trial: int, object_index: int, library_size: int = 0) -> int:
+    """The seed of one object's trial. A scene draws its place and yaw from the
+    seed alone, whatever the object, so objects sharing a seed would all lie at
+    the same pose: every object and trial gets a seed of its own, fixed by the
+    object's place in the library (the same scene whatever --objects lists)."""
+    return base + max(SEED_STRIDE, library_size) * trial + object_index
 
 
 def variants(ablation: bool, k_sweep: bool) -> dict[str, GraspOptions]:
@@ -122,7 +133,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.trials < 1:
+        parser.error(f"--trials {args.trials}: expected at least 1")
     setup_logging(args.verbose - 1)
     out = args.out or default_out("eval")
     interrupt_on_sigterm()
@@ -142,11 +156,14 @@ def main(argv: list[str] | None = None) -> int:
                 AgentRuntime(role="eval", settings=cell.settings, handle_signals=False) as rt:
             client = CellClient(rt, watchdog=cell.check)
             client.latest_state(timeout_s=60)
-            objects = _objects(args.objects, client.sim_model().library)
+            library = client.sim_model().library
+            objects = _objects(args.objects, library)
             progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
-            for obj in objects:
+            for i, obj in enumerate(objects):
+                index = library.index(obj) if obj in library else i
                 for t in range(args.trials):
-                    rows += run_scene(client, obj, t, args.seed + t, extra, progress, sheet)
+                    seed = scene_seed(base=args.seed, trial=t, object_index=index, library_size=len(library))
+                    rows += run_scene(client, obj, t, seed, extra, progress, sheet)
     except KeyboardInterrupt:
         print("interrupted: the cell is stopped; partial results not written", file=sys.stderr)
         return 130

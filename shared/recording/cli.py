@@ -157,6 +157,9 @@ def _replay(args: argparse.Namespace) -> int:
     config = ReplayConfig(rate=args.rate, loop=args.loop, start_s=args.start, duration_s=args.duration,
                           keys=tuple(args.keys), exclude=tuple(args.exclude), remap=tuple(args.remap),
                           paused=args.paused, wait_subscribers_s=args.wait_subscribers, serve=tuple(args.serve))
+    for path in args.files:  # say so before joining the bus, not after
+        if not Path(path).is_file():
+            raise ConfigError(f"{path}: no such file")
     progress = ProgressLine()
     with AgentRuntime(role="replay", settings=settings_from_args(args)) as rt:
         replayer = Replayer(rt.session, args.files, config=config, stop=rt.stop,
