@@ -10,7 +10,7 @@ import pytest
 
 from shared.annotations import PixelAnnotation, SceneHint
 from shared.cell import report
-from shared.cell.evaluate import Trial, score
+from shared.cell.evaluate import Trial, scene_seed, score
 from shared.cell.metrics import axis_error_deg, closest, mae, mean_std, rmse
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
 
@@ -70,3 +70,20 @@ def test_tables_and_files(tmp_path):
     md = paths["markdown"].read_text()
     assert "| mug | 20.0 | – | – | 10.0 |" in md
     assert paths["sheet"].suffix == ".png" and cv2.imread(str(paths["sheet"])).shape[1] == 4 * 320
+
+
+def test_every_object_and_trial_gets_a_scene_pose_of_its_own():
+    # A scene's place and yaw come from its seed alone, whatever the object: with one
+    # seed per trial for every object, all objects of a trial would lie at one pose.
+    from arm_agent.objects import object_names
+    from arm_agent.scene import WorldConfig, draw_scene
+
+    names, config = object_names(), WorldConfig()
+    seeds = [scene_seed(base=0, trial=t, object_index=i, library_size=len(names))
+             for t in range(3) for i in range(len(names))]
+    assert len(set(seeds)) == len(seeds)
+    yaws = [draw_scene(scene_seed(base=0, trial=0, object_index=i, library_size=len(names)), config=config,
+                       object_name=name).yaw for i, name in enumerate(names)]
+    assert len({round(y, 6) for y in yaws}) == len(names), yaws
+    # The seed of an object does not depend on which other objects an eval lists.
+    assert scene_seed(base=5, trial=2, object_index=3) == scene_seed(base=5, trial=2, object_index=3, library_size=16)
