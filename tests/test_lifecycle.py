@@ -50,6 +50,10 @@ def test_test_agent_stops_within_2s_every_time(zenoh_router, sig):
         assert stop_and_time(proc, sig) < STOP_WITHIN_S
 
 
+def alive(session, key: str) -> bool:
+    return any(r.ok is not None for r in session.liveliness().get(key, timeout=1.0))
+
+
 def run_agent_cycles(name: str, runs: int, zenoh_router, client_session, tmp_path) -> None:
     argv, role = AGENTS[name]
     from tests.conftest import free_port
@@ -58,12 +62,16 @@ def run_agent_cycles(name: str, runs: int, zenoh_router, client_session, tmp_pat
         args = [a.format(tmp=tmp_path, run=run, free=f"tcp/127.0.0.1:{free_port()}") for a in argv]
         if name != "router":
             args[1:1] = ["--mode", "client", "--connect", zenoh_router.endpoint]
-        proc = subprocess.Popen([sys.executable, "-m", "shared.cli", *args], cwd=REPO, env=agent_env(),
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         key = Keys().alive(role, "*")
         deadline = time.monotonic() + 30
+        # The previous run's token must be gone first, or it would pass for this
+        # run's and the signal would land while the new process is still starting.
+        while name != "router" and alive(client_session, key):
+            assert time.monotonic() < deadline, f"the previous {name}'s token never went away"
+        proc = subprocess.Popen([sys.executable, "-m", "shared.cli", *args], cwd=REPO, env=agent_env(),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         if name != "router":  # a second router is not reachable from our session; it is up when it listens
-            while not list(r for r in client_session.liveliness().get(key, timeout=1.0) if r.ok is not None):
+            while not alive(client_session, key):
                 assert proc.poll() is None, proc.stderr.read()
                 assert time.monotonic() < deadline, f"{name} never came up"
         else:
