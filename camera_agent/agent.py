@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -148,8 +148,7 @@ def run_files(rt: AgentRuntime, config: CameraConfig, frames: list[FileFrame], *
         for frame, view in zip(frames, views):
             if rt.stop.wait(ticker.remaining_s()):
                 return sent
-            publisher.publish(EncodedView(rgb=view.rgb, depth=view.depth, intrinsics=view.intrinsics,
-                                          T_world_camera=view.T_world_camera, stamp_ns=time.time_ns()))
+            publisher.publish(replace(view, stamp_ns=time.time_ns()))
             ticker.tick()
             sent += 1
             rt.log.debug("sent %s", frame.name)

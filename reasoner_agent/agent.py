@@ -3,7 +3,8 @@
 - ``oracle/camera/*/rgbd``: frames go into a :class:`FrameStore` (a small
   ring per camera; never a growing queue), from the Zenoh thread.
 - ``oracle/request/*``: requests are served in arrival order on one worker
-  thread (never in a Zenoh callback): the first frame of the camera with
+  thread (never in a Zenoh callback; a bounded queue,
+  :mod:`~reasoner_agent.requests`): the first frame of the camera with
   ``stamp >= not_before``, ORACLE-Grasp with the request's options, then
 - ``oracle/grasp/{camera}``: the Grasp, and ``oracle/viz/{camera}/grasp``:
   the overlay JPEG. A queryable on ``oracle/grasp/**`` answers the latest
@@ -20,14 +21,13 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 import zenoh
 
-from reasoner_agent.frames import DEFAULT_RING, FrameStore
+from reasoner_agent.frames import DEFAULT_RING, MAX_RING, FrameStore
 from reasoner_agent.grasp_wire import failed_grasp, grasp_message
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.pipeline import predict_grasp
@@ -35,6 +35,7 @@ from reasoner_agent.method.result import GraspResult
 from reasoner_agent.oracles.base import Oracle, OracleError
 from reasoner_agent.overlay import overlay_jpeg
 from reasoner_agent.prompts import Prompts, load_prompts
+from reasoner_agent.requests import Pending, RequestQueue
 from reasoner_agent.scene_hints import SceneHints
 from shared import codec
 from shared.errors import ConfigError, SchemaError
@@ -42,7 +43,6 @@ from shared.images import decode_depth_m, decode_rgb
 from shared.messages import Grasp, GraspRequest, RgbdFrame
 
 OVERLAY_ENCODING = "image/jpeg"
-MAX_REFUSED = 1024
 # What a job makes: the Grasp, and the image and result its overlay is drawn from (None: no overlay).
 Outcome = tuple[Grasp, "np.ndarray | None", "GraspResult | None"]
 
@@ -66,33 +66,14 @@ class ReasonerConfig:
     method: MethodConfig = field(default_factory=MethodConfig)
 
     def __post_init__(self) -> None:
-        if not 1 <= self.frame_ring <= 64:
-            raise ConfigError(f"frame_ring {self.frame_ring}: expected 1..64 frames per camera")
+        if not 1 <= self.frame_ring <= MAX_RING:
+            raise ConfigError(f"frame_ring {self.frame_ring}: expected 1..{MAX_RING} frames per camera")
         if self.frame_wait_s <= 0:
             raise ConfigError(f"frame_wait_s {self.frame_wait_s}: expected > 0 seconds")
         if not 1 <= self.max_pending <= 10_000:
             raise ConfigError(f"max_pending {self.max_pending}: expected 1..10000 requests")
         if not 1 <= self.overlay_quality <= 100:
             raise ConfigError(f"overlay_quality {self.overlay_quality}: expected 1..100")
-
-
-@dataclass
-class _Pending:
-    request: GraspRequest
-    received_s: float  # monotonic
-    deadline_ns: int = 0  # wall clock here; 0 = none
-
-
-def local_deadline_ns(request: GraspRequest, *, received_wall_ns: int) -> int:
-    """The request's deadline on this machine's wall clock: the budget it was
-    given (deadline minus its header's wall time) counted from its arrival.
-    A replayed request (old wall times) so gets the budget it had live, and
-    the requester's clock need not agree with this one. 0 = none."""
-    if not request.deadline_wall_ns:
-        return 0
-    if request.header.wall_ns <= 0:
-        return request.deadline_wall_ns  # no time of making: the deadline as it stands
-    return received_wall_ns + (request.deadline_wall_ns - request.header.wall_ns)
 
 
 class ReasonerAgent:
@@ -110,12 +91,7 @@ class ReasonerAgent:
         self.log = rt.log
         self.served = 0
         self.stopped_early = 0  # grasps whose run stopped early (the paper reports 89 %)
-        self.dropped_requests = 0
-        self._pending: deque[_Pending] = deque()
-        # Requests refused for a full queue, answered by the worker (never from a Zenoh callback);
-        # beyond MAX_REFUSED of them (a flood) the oldest go unanswered, logged and counted.
-        self._refused: deque[GraspRequest] = deque(maxlen=MAX_REFUSED)
-        self._wake = threading.Condition()
+        self.requests = RequestQueue(max_pending=self.config.max_pending, log=rt.log)
         self._latest: dict[str, tuple[str, bytes]] = {}  # camera -> (key, encoded Grasp)
         self._latest_lock = threading.Lock()
         self._seq = 0
@@ -130,7 +106,7 @@ class ReasonerAgent:
         # arrive (declared last, on the same session) knows the rest is up.
         cameras = self.config.cameras or ("*",)
         for cam in cameras:
-            self.rt.subscribe(keys.request(cam), GraspRequest, self._on_request)
+            self.rt.subscribe(keys.request(cam), GraspRequest, self.requests.offer)
         self.rt.declare(self.rt.session.declare_queryable(keys.grasp_all(), self._on_query, complete=False))
         if self.hints is not None:
             self.hints.start()
@@ -143,13 +119,17 @@ class ReasonerAgent:
 
     def stop(self, timeout_s: float = 10.0) -> None:
         self.rt.stop.set()
-        with self._wake:
-            self._wake.notify_all()
+        self.requests.notify()
         self.frames.wake()
         if self._worker is not None:
             self._worker.join(timeout_s)
         self.log.info("reasoner: served %d grasps, %d stopped early, %d requests dropped",
                       self.served, self.stopped_early, self.dropped_requests)
+
+    @property
+    def dropped_requests(self) -> int:
+        """Requests refused for a full queue (answered failed)."""
+        return self.requests.dropped
 
     def __enter__(self) -> "ReasonerAgent":
         self.start()
@@ -170,21 +150,7 @@ class ReasonerAgent:
     def _on_frame(self, _key: str, frame: RgbdFrame) -> None:
         self.frames.put(frame)
         if self.config.continuous:
-            with self._wake:
-                self._wake.notify_all()
-
-    def _on_request(self, key: str, request: GraspRequest) -> None:
-        with self._wake:
-            if len(self._pending) >= self.config.max_pending:
-                self.dropped_requests += 1
-                self.log.warning("reasoner: %d requests pending; refusing %r from %s",
-                                 len(self._pending), request.request_id, key)
-                self._refused.append(request)
-                self._wake.notify_all()
-                return
-            self._pending.append(_Pending(request=request, received_s=time.monotonic(),
-                                          deadline_ns=local_deadline_ns(request, received_wall_ns=time.time_ns())))
-            self._wake.notify_all()
+            self.requests.notify()
 
     def _on_query(self, query: zenoh.Query) -> None:
         with self._latest_lock:
@@ -218,11 +184,7 @@ class ReasonerAgent:
                 self.log.error("reasoner: could not publish grasp %r: %s", out[0].request_id, exc)
 
     def _answer_refused(self) -> None:
-        while True:
-            with self._wake:
-                if not self._refused:
-                    return
-                req = self._refused.popleft()
+        while (req := self.requests.pop_refused()) is not None:
             error = (f"the reasoner is busy: {self.config.max_pending} requests were already pending "
                      "(max_pending); ask again later")
             try:
@@ -230,15 +192,13 @@ class ReasonerAgent:
             except zenoh.ZError as exc:
                 self.log.error("reasoner: could not publish refusal %r: %s", req.request_id, exc)
 
-    def _next_job(self) -> tuple[_Pending | None, RgbdFrame | None]:
-        """A pending request first; in continuous mode, else the latest unseen frame (None, None: nothing yet)."""
-        with self._wake:
-            self._wake.wait_for(lambda: self.rt.stop.is_set() or self._pending or self._refused
-                                or self._unseen() is not None, timeout=1.0)
-            if self._refused:
-                return None, None
-            if self._pending:
-                return self._pending.popleft(), None
+    def _next_job(self) -> tuple[Pending | None, RgbdFrame | None]:
+        """A pending request first; in continuous mode, else the latest unseen frame (None, None: nothing yet,
+        or refusals to answer first)."""
+        item = self.requests.next(other_work=lambda: self.rt.stop.is_set() or self._unseen() is not None,
+                                  timeout_s=1.0)
+        if item is not None or self.requests.has_refused():
+            return item, None
         return None, self._unseen()
 
     def _unseen(self) -> RgbdFrame | None:
@@ -250,7 +210,7 @@ class ReasonerAgent:
                 return frame
         return None
 
-    def _serve(self, item: _Pending) -> Outcome:
+    def _serve(self, item: Pending) -> Outcome:
         req = item.request
         queued_s = time.monotonic() - item.received_s
         deadline_ns = item.deadline_ns

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from shared.messages import RgbdFrame
 
 DEFAULT_RING = 4
+MAX_RING = 64
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -31,8 +32,8 @@ class FrameStore:
     """Thread-safe; ``put`` is quick (a deque append under a lock)."""
 
     def __init__(self, *, ring: int = DEFAULT_RING) -> None:
-        if not 1 <= ring <= 64:
-            raise ValueError(f"ring {ring}: expected 1..64 frames per camera")
+        if not 1 <= ring <= MAX_RING:
+            raise ValueError(f"ring {ring}: expected 1..{MAX_RING} frames per camera")
         self._ring = ring
         self._frames: dict[str, deque[RgbdFrame]] = {}
         self._cond = threading.Condition()
@@ -71,14 +72,6 @@ class FrameStore:
             waited = self._cond.wait_for(lambda: found() is not None or (stop is not None and stop.is_set()),
                                          timeout=max(timeout_s, 0.0))
             return found() if waited else None
-
-    def wait_for_newer(self, seen: dict[str, int], *, timeout_s: float) -> bool:
-        """Block until some camera has a frame whose seq differs from ``seen[camera]``."""
-        def newer() -> bool:
-            return any(ring and seen.get(cam) != ring[-1].header.seq for cam, ring in self._frames.items())
-
-        with self._cond:
-            return self._cond.wait_for(newer, timeout=timeout_s)
 
     def wait_received(self, count: int, *, timeout_s: float) -> bool:
         """Block until ``count`` frames have arrived in all (True) or timeout."""

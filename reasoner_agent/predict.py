@@ -43,7 +43,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Predict a grasp on an RGB(-D) image with ORACLE-Grasp.",
-                                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     io = p.add_argument_group("inputs and outputs")
     io.add_argument("--rgb", required=True, metavar="IMAGE", help="RGB image (PNG or JPEG)")
     io.add_argument("--depth", metavar="DEPTH", help="depth map: 16-bit PNG (mm) or .npy float32 (m)")
@@ -139,7 +139,7 @@ def _method(args) -> GraspOptions:
 def _config(args) -> MethodConfig:
     return MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight, seed=args.seed,
                         alpha_min_deg=args.alpha_min_deg, depth_samples=args.depth_samples, r_ee_m=args.r_ee,
-                         depth_mode=args.depth_mode)
+                        depth_mode=args.depth_mode)
 
 
 def summary(result: GraspResult) -> str:

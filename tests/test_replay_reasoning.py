@@ -113,7 +113,7 @@ def test_replayed_frames_and_requests_give_the_recorded_grasps(zenoh_router, cli
 
 
 def test_a_request_keeps_its_budget_whenever_it_arrives():
-    from reasoner_agent.agent import local_deadline_ns
+    from reasoner_agent.requests import local_deadline_ns
 
     made = Header(wall_ns=1_000 * 10**9)
     old = GraspRequest(header=made, request_id="r", camera="overhead", deadline_wall_ns=made.wall_ns + BUDGET_NS)

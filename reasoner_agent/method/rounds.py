@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -61,8 +61,7 @@ def _timed(oracle: Oracle, view: GridView, prompt: str) -> CellAnswer:
     if not isinstance(answer, CellAnswer):
         raise TypeError(f"oracle {oracle.name!r} returned {type(answer).__name__}, expected CellAnswer")
     if answer.wait_s <= 0.0:
-        answer = CellAnswer(cell=answer.cell, explanation=answer.explanation, raw_reply=answer.raw_reply,
-                            attempts=answer.attempts, error=answer.error, wait_s=time.perf_counter() - start)
+        answer = replace(answer, wait_s=time.perf_counter() - start)
     return answer
 
 

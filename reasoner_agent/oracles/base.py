@@ -17,8 +17,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from shared.annotations import PixelAnnotation, SceneHint  # noqa: F401  (part of the oracle seam)
+from shared.annotations import PixelAnnotation, SceneHint
 from shared.errors import OracleGraspError
+
+# The hint types are part of the oracle seam: oracles import them from here.
+__all__ = ["CellAnswer", "GridView", "Oracle", "OracleError", "OracleUnavailable", "PixelAnnotation", "SceneHint"]
 
 
 class OracleError(OracleGraspError):

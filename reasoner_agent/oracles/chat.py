@@ -23,6 +23,7 @@ from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
 from reasoner_agent.oracles.reply import clean_description, parse_cell_reply
 from reasoner_agent.oracles.transport import JsonClient, RetryPolicy, ServerFailed
 from shared.errors import ConfigError
+from shared.images import encode_rgb
 
 log = logging.getLogger("oracle.reasoner.chat")
 
@@ -109,16 +110,8 @@ def encode_image(rgb: np.ndarray, *, image_format: str, jpeg_quality: int = 90,
     if max_side_px and max(h, w) > max_side_px:
         scale = max_side_px / max(h, w)
         rgb = cv2.resize(rgb, (max(1, round(w * scale)), max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
-    bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-    if image_format == "jpeg":
-        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
-        mime = "image/jpeg"
-    else:
-        ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, 1])
-        mime = "image/png"
-    if not ok:
-        raise ValueError(f"could not encode a {rgb.shape} image as {image_format}")
-    return mime, base64.b64encode(buf.tobytes()).decode("ascii")
+    image = encode_rgb(rgb, image_format, jpeg_quality=jpeg_quality, png_level=1)
+    return f"image/{image_format}", base64.b64encode(image.data).decode("ascii")
 
 
 def cell_regex(n_cells: int) -> str:
