@@ -241,12 +241,14 @@ class ReasonerAgent:
             depth = decode_depth_m(frame.depth) if frame.depth is not None else None
         except SchemaError as exc:
             return self._failed(frame, request_id, f"frame {frame.header.seq} does not decode: {exc}", timings), None, None
+        timings = {**timings, "decode": time.monotonic() - t0}
         hint, no_hint = None, ""
         if self.hints is not None:
-            hint, no_hint = self.hints.hint_for(frame)
+            t0 = time.monotonic()
+            hint, no_hint = self.hints.hint_for(frame)  # may wait for the world's state and model
+            timings["hint"] = time.monotonic() - t0
             if hint is None:
                 self.log.warning("reasoner: no scene hint for frame %d of %s: %s", frame.header.seq, frame.camera, no_hint)
-        timings = {**timings, "decode": time.monotonic() - t0}
         try:
             result = predict_grasp(rgb, oracle=self.oracle, depth=depth, intrinsics=frame.intrinsics,
                                    options=options, config=self.config.method, prompts=self.prompts, hint=hint)

@@ -326,6 +326,8 @@ def test_annotation_oracle_gets_the_projected_scene_hint(client_settings, client
     expected_v = INTR.cy + INTR.fy * 0.05 / 1.15
     assert grasp.status == "ok" and grasp.oracle == "annotation", grasp.error
     assert "box" in grasp.scene_context
+    # Waiting for the world's state and model is reported on its own, not as image decoding.
+    assert "hint" in grasp.timings_s and "decode" in grasp.timings_s
     # Grid cells quantise the picks; the pose at 2 000 ns would put it 52 px higher.
     assert abs(grasp.pixel[0] - INTR.cx) < 25 and abs(grasp.pixel[1] - expected_v) < 25
 
