@@ -28,7 +28,7 @@ from arm_agent.cycle import PickCycle
 from arm_agent.rate import RateTimer
 from shared import codec
 from shared.errors import ConfigError
-from shared.messages import ArmCommand, Grasp, SimModel
+from shared.messages import ArmCommand, Grasp
 from shared.session import AgentRuntime
 
 
@@ -46,7 +46,8 @@ class ArmConfig:
         if self.grasp_timeout_s <= 0:
             raise ConfigError(f"--grasp-timeout-s: expected a positive number of seconds, got {self.grasp_timeout_s}")
         if min(self.sim_rate_hz, self.arm_rate_hz, self.idle_arm_rate_hz) <= 0:
-            raise ConfigError("state rates must be positive")
+            raise ConfigError(f"sim_rate_hz, arm_rate_hz, idle_arm_rate_hz: expected positive rates, got "
+                              f"{self.sim_rate_hz}, {self.arm_rate_hz}, {self.idle_arm_rate_hz}")
 
 
 class Halt:
@@ -98,7 +99,7 @@ class ArmAgent:
         self.halt = Halt(rt.stop)
         self.commands: queue.Queue[tuple[ArmCommand, int]] = queue.Queue()
         self.grasps: queue.Queue[tuple[int, Grasp]] = queue.Queue()
-        self._model_reply: tuple[bytes, str] = self._encode_model(self.cell.sim_model(self.config.world))
+        self._model_reply = self._encode_model()
         self._thread: threading.Thread | None = None
         self._seq = {"sim": 0, "arm": 0}
         self._timers = {"sim": RateTimer(self.config.sim_rate_hz), "arm": RateTimer(self.config.idle_arm_rate_hz)}
@@ -200,7 +201,7 @@ class ArmAgent:
 
     def reset(self, *, seed: int, object_name: str) -> None:
         self.cell.reset(seed=None if seed < 0 else seed, object_name=object_name)
-        self._model_reply = self._encode_model(self.cell.sim_model(self.config.world))
+        self._model_reply = self._encode_model()
         self._put_model()
         self.rt.log.info("new scene: %s (seed %d, model %s)", self.cell.object_name, self.cell.seed, self.cell.model_id)
         self.publish_state("idle", force=True)
@@ -223,7 +224,8 @@ class ArmAgent:
             self._seq["arm"] += 1
             self.rt.put(self.keys.arm_state(cfg.arm), self.cell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"]))
 
-    @staticmethod
-    def _encode_model(model: SimModel) -> tuple[bytes, str]:
+    def _encode_model(self) -> tuple[bytes, str]:
+        """The current scene's SimModel, encoded once per scene: queries and puts reuse it."""
+        model = self.cell.sim_model(self.config.world)
         return codec.encode(model), codec.zenoh_encoding(model)
 

@@ -6,9 +6,8 @@ bus. Only the sim thread may call it.
 
 Observe poses: for the ``overhead`` camera the world's ``OBSERVE_Q``, folded
 back over the base out of the camera's view (checked by a segmentation render
-in the tests); for
-the ``hand`` camera the hand looks straight down from above the middle of the
-placement area.
+in the tests); for the ``hand`` camera the hand looks straight down from above
+the middle of the placement area.
 """
 
 from __future__ import annotations
@@ -20,8 +19,8 @@ import numpy as np
 from arm_agent.deproject import GraspPoint
 from arm_agent.ik import IkSolver, top_down_rotation
 from arm_agent.limits import ArmLimits
-from arm_agent.pick import Execution, PickOutcome, execute, run_pick
-from arm_agent.pick_plan import PickConfig, PickPlan, plan_pick
+from arm_agent.pick import Execution, PickOutcome, control_substeps, execute, run_pick
+from arm_agent.pick_plan import PickConfig, PickPlan, plan_pick, start_open
 from arm_agent.planner import Plan, Planner
 from arm_agent.safety import Workspace
 from arm_agent.sim import CellSim
@@ -75,8 +74,7 @@ class Cell:
         self.ik = IkSolver(self.world.model, limits=self.limits)
 
     def _observe_poses(self) -> dict[str, np.ndarray]:
-        reach = self.world.config
-        centre = np.array([sum(reach.reach_x_m) / 2, sum(reach.reach_y_m) / 2, TABLE_TOP_Z + HAND_VIEW_HEIGHT_M])
+        centre = np.array([*self.world.config.reach_centre_xy, TABLE_TOP_Z + HAND_VIEW_HEIGHT_M])
         # Fingers closing along world y with the hand's x along world +x: the hand
         # camera's image up (the hand's x) is then world +x, the robot at the
         # bottom of the image as in the overhead view. That is the home
@@ -108,9 +106,7 @@ class Cell:
         return bool(near and self.sim.settled())
 
     def plan_observe(self, camera: str = "overhead") -> Plan:
-        b = self.planner.builder(self.sim.q(), self.sim.gripper_width())
-        if self.sim.gripper_width() < self.config.pick.open_width_m - 1e-3:
-            b.grip("open", self.config.pick.open_width_m)
+        b = start_open(self.planner, q_now=self.sim.q(), width_now=self.sim.gripper_width(), config=self.config.pick)
         return b.move("observe", self.observe_q(camera)).build()
 
     def plan_pick(self, point: GraspPoint, *, camera: str = "overhead") -> PickPlan:
@@ -127,7 +123,7 @@ class Cell:
     def idle_step(self) -> None:
         """One control tick holding still, at real time (or faster if ``realtime`` > 1)."""
         pace = self.config.realtime if self.config.realtime > 0 else 1.0
-        self.sim.step(2, realtime=pace)
+        self.sim.step(control_substeps(self.sim), realtime=pace)
 
     # ---------------------------------------------------------------- messages
 

@@ -12,7 +12,8 @@
    request id (a reasoner running free) are only counted.
 4. No grasp by the deadline: a ``timeout`` result, the arm stays where it is.
 5. The trajectory is published, then run; the ``PickResult`` says whether the
-   object was lifted ≥ 8 cm and held 2 s.
+   object was lifted ≥ ``success_lift_m`` and held ``hold_s`` (8 cm and 2 s by
+   default, :class:`arm_agent.pick_plan.PickConfig`).
 """
 
 from __future__ import annotations

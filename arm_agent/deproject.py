@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.annotations import pose_matrix
 from shared.messages import FrameRef, Grasp
 
 # p_world and p_camera of one grasp may disagree by rounding and by depth
@@ -35,20 +36,11 @@ class DeprojectionError(ValueError):
     """The grasp's depth or points are invalid or inconsistent with its frame."""
 
 
-def rotation_from_quat(q_wxyz: tuple[float, float, float, float]) -> np.ndarray:
-    w, x, y, z = np.asarray(q_wxyz, dtype=float) / np.linalg.norm(q_wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def camera_to_world(frame: FrameRef, p_camera_cv: np.ndarray) -> np.ndarray:
     """An OpenCV camera point (m) to the world."""
     x, y, z = np.asarray(p_camera_cv, dtype=float)
-    R = rotation_from_quat(frame.T_world_camera.q_wxyz)
-    return R @ np.array([x, -y, -z]) + np.asarray(frame.T_world_camera.p, dtype=float)
+    R, p = pose_matrix(frame.T_world_camera)
+    return R @ np.array([x, -y, -z]) + p
 
 
 def pixel_to_camera(frame: FrameRef, u: float, v: float, depth_m: float) -> np.ndarray:

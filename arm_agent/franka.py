@@ -16,6 +16,8 @@ API (names are stable; other modules rely on them):
   added when missing. Raises :class:`RobotModelError` listing what is missing.
 - :func:`add_actuation(spec)`: the finger tendon, the finger coupling and the
   eight actuators below, added to a spec that has the joints.
+- :func:`require_id(model, kind, name)`: the id of one of these names in a
+  compiled model; the ConfigError lists the names the model has.
 
 Names in the model:
 
@@ -217,6 +219,19 @@ def franka_spec() -> mujoco.MjSpec:
 def franka_mjcf() -> str:
     """The bundled Panda as a self-contained MJCF string."""
     return franka_spec().to_xml()
+
+
+def require_id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    """The id of the site, joint, actuator or body ``name`` in ``model``; raises ConfigError listing those it has."""
+    idx = mujoco.mj_name2id(model, kind, name)
+    if idx < 0:
+        count = {mujoco.mjtObj.mjOBJ_SITE: model.nsite, mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
+                 mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu, mujoco.mjtObj.mjOBJ_BODY: model.nbody}[kind]
+        what = kind.name.removeprefix("mjOBJ_").lower()
+        names = [n for i in range(count) if (n := mujoco.mj_id2name(model, kind, i))]
+        raise ConfigError(f"the model has no {what} {name!r} (it has {names}); the arm needs the names of "
+                          "arm_agent.franka and arm_agent.scene")
+    return idx
 
 
 def _names(elements) -> set[str]:

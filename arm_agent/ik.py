@@ -10,7 +10,8 @@ ranges.
 Top-down grasps: the TCP's z axis points down the world −z and its y axis
 (the fingers' closing direction) is at ``yaw`` from the world x axis. A
 parallel gripper is symmetric, so ``yaw + π`` is the same grasp; the solver
-tries both and keeps the one whose joint 7 stays inside its range.
+tries first the one that turns joint 7 less from home, and the other when
+that one finds no solution (joint 7 held at the end of its range).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from arm_agent.franka import ARM_JOINTS, TCP_SITE
+from arm_agent.franka import ARM_JOINTS, TCP_SITE, require_id
 from arm_agent.limits import FRANKA_HOME_Q, ArmLimits
 from shared.errors import ConfigError
 
@@ -37,7 +38,8 @@ class IkConfig:
 
     def __post_init__(self) -> None:
         if self.damping <= 0 or self.max_iterations < 1 or self.tol_pos_m <= 0 or self.tol_rot_rad <= 0:
-            raise ConfigError("IkConfig: damping, max_iterations and tolerances must be positive")
+            raise ConfigError(f"IkConfig: damping, max_iterations, tol_pos_m and tol_rot_rad must be positive, got "
+                              f"{self.damping}, {self.max_iterations}, {self.tol_pos_m}, {self.tol_rot_rad}")
         if not 0.0 <= self.nullspace_gain <= 1.0:
             raise ConfigError(f"IkConfig.nullspace_gain: expected [0, 1], got {self.nullspace_gain}")
 
@@ -72,8 +74,8 @@ class IkSolver:
         self.data = mujoco.MjData(model)
         self.config = config or IkConfig()
         self.limits = limits or ArmLimits()
-        self.site_id = _require_id(model, mujoco.mjtObj.mjOBJ_SITE, site, "site")
-        ids = [_require_id(model, mujoco.mjtObj.mjOBJ_JOINT, j, "joint") for j in joints]
+        self.site_id = require_id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+        ids = [require_id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joints]
         self.qpos_adr = np.array([model.jnt_qposadr[i] for i in ids])
         self.dof_adr = np.array([model.jnt_dofadr[i] for i in ids])
         self.home_q = np.asarray(home_q, dtype=float)
@@ -159,15 +161,3 @@ def _quat(R: np.ndarray) -> np.ndarray:
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R, dtype=float).reshape(9))
     return quat
-
-
-def _require_id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, what: str) -> int:
-    idx = mujoco.mj_name2id(model, kind, name)
-    if idx < 0:
-        names = [mujoco.mj_id2name(model, kind, i) for i in range(_count(model, kind))]
-        raise ConfigError(f"the robot model has no {what} {name!r}. Available: {[n for n in names if n]}")
-    return idx
-
-
-def _count(model: mujoco.MjModel, kind: mujoco.mjtObj) -> int:
-    return {mujoco.mjtObj.mjOBJ_SITE: model.nsite, mujoco.mjtObj.mjOBJ_JOINT: model.njnt}[kind]

@@ -15,8 +15,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from arm_agent.pick_plan import PickConfig, PickPlan
 from arm_agent.planner import Plan
 from arm_agent.sim import CellSim
@@ -42,11 +40,16 @@ class PickOutcome:
     timings_s: dict[str, float]
 
 
+def control_substeps(sim: CellSim, control_dt_s: float = CONTROL_DT_S) -> int:
+    """Physics steps in one control tick (at least one)."""
+    return max(1, int(round(control_dt_s / sim.model.opt.timestep)))
+
+
 def execute(sim: CellSim, plan: Plan, *, stop: threading.Event | None = None,
             on_tick: Callable[[str], None] | None = None, watch_object: bool = False,
             control_dt_s: float = CONTROL_DT_S) -> Execution:
     """Run ``plan`` from the sim's current time; returns when done or stopped."""
-    substeps = max(1, int(round(control_dt_s / sim.model.opt.timestep)))
+    substeps = control_substeps(sim, control_dt_s)
     t_start, wall_start = sim.time_s, time.perf_counter()
     heights: dict[str, list[float]] = {}
     completed = True
@@ -103,5 +106,5 @@ def run_pick(sim: CellSim, pick: PickPlan, *, config: PickConfig | None = None,
         reason = f"the object slipped during the hold (lowest {lift * 100:.1f} cm above its rest)"
     else:
         reason = f"the object was not lifted ({max(lift, 0.0) * 100:.1f} cm < {cfg.success_lift_m * 100:.0f} cm)"
-    return PickOutcome(success=success, completed=True, lift_height_m=float(np.clip(lift, 0.0, None)),
+    return PickOutcome(success=success, completed=True, lift_height_m=max(lift, 0.0),
                        reason=reason, timings_s=timings)

@@ -30,9 +30,13 @@ import numpy as np
 
 from arm_agent.deproject import GraspPoint
 from arm_agent.ik import IkSolver, top_down_rotation
-from arm_agent.planner import LimitError, Plan, PlanError, Planner
+from arm_agent.limits import GRIPPER_WIDTH_MAX_M
+from arm_agent.planner import LimitError, Plan, PlanBuilder, PlanError, Planner
 from arm_agent.safety import GraspRefused
 from shared.errors import ConfigError
+
+
+_OPEN_TOL_M = 1e-3  # a gripper this close to the open width is open: no "open" segment
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,7 +48,7 @@ class PickConfig:
     place_clearance_m: float = 0.01
     hold_s: float = 2.0
     success_lift_m: float = 0.08
-    open_width_m: float = 0.08
+    open_width_m: float = GRIPPER_WIDTH_MAX_M
 
     def __post_init__(self) -> None:
         for name in ("pregrasp_height_m", "grasp_depth_m", "min_tcp_height_m", "lift_height_m", "hold_s"):
@@ -53,8 +57,9 @@ class PickConfig:
         if self.lift_height_m < self.success_lift_m:
             raise ConfigError(f"PickConfig: lift_height_m {self.lift_height_m} must reach success_lift_m "
                               f"{self.success_lift_m}")
-        if not 0.0 < self.open_width_m <= 0.08:
-            raise ConfigError(f"PickConfig.open_width_m: expected (0, 0.08] m, got {self.open_width_m}")
+        if not 0.0 < self.open_width_m <= GRIPPER_WIDTH_MAX_M:
+            raise ConfigError(f"PickConfig.open_width_m: expected (0, {GRIPPER_WIDTH_MAX_M}] m (the hand's "
+                              f"opening), got {self.open_width_m}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -114,14 +119,20 @@ def _solve_poses(ik: IkSolver, x: float, y: float, heights: dict[str, float], ya
     raise GraspRefused("ik", f"{failure} (yaw {np.degrees(yaw):.0f}° and {np.degrees(yaw) + 180:.0f}° tried)")
 
 
+def start_open(planner: Planner, *, q_now: np.ndarray, width_now: float, config: PickConfig) -> PlanBuilder:
+    """A builder from where the arm is, whose first segment opens the gripper when it is not open."""
+    b = planner.builder(q_now, width_now)
+    if width_now < config.open_width_m - _OPEN_TOL_M:
+        b.grip("open", config.open_width_m)
+    return b
+
+
 def _chain(planner: Planner, poses: dict[str, np.ndarray], *, q_now: np.ndarray, width_now: float,
            observe_q: np.ndarray, config: PickConfig) -> Plan:
     try:
-        b = planner.builder(q_now, width_now)
-        if width_now < config.open_width_m - 1e-3:
-            b.grip("open", config.open_width_m)
         return (
-            b.move("pregrasp", poses["pregrasp"])
+            start_open(planner, q_now=q_now, width_now=width_now, config=config)
+            .move("pregrasp", poses["pregrasp"])
             .move("approach", poses["grasp"])
             .grip("close", 0.0)
             .move("lift", poses["lift"])

@@ -11,7 +11,7 @@ naming the check and why, and the agent reports it in a ``PickResult``
     depth       the depth is a positive number and the points agree with the frame
     workspace   the point is over the table, above it and within reach
 
-IK and joint limits are checked while planning (:mod:`arm_agent.pick`),
+IK and joint limits are checked while planning (:mod:`arm_agent.pick_plan`),
 which raises the same exception with the checks ``ik`` and ``limits``.
 """
 

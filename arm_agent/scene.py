@@ -65,9 +65,8 @@ class WorldConfig:
                 raise ConfigError(f"{name}: expected (low, high) with low < high, got {(lo, hi)}")
         if self.reach_x_m[0] < 0.2 or self.reach_x_m[1] > 0.8:
             raise ConfigError(f"reach_x_m: expected within 0.2..0.8 m of the base (top-down reach), got {self.reach_x_m}")
-        if self.robot_mjcf is not None and not Path(self.robot_mjcf).is_file():
-            raise ConfigError(f"robot_mjcf {self.robot_mjcf}: no such file; give the path of a Panda MJCF "
-                              "with the joints joint1..joint7, finger_joint1, finger_joint2 and a body 'hand'")
+        if self.robot_mjcf is not None:
+            robot_mjcf_path(self.robot_mjcf, option="robot_mjcf")
         if not 0.0 <= self.colour_jitter <= 0.3:
             raise ConfigError(f"colour_jitter: expected 0..0.3, got {self.colour_jitter}")
         if self.view_margin_m < 0.0:
@@ -79,6 +78,19 @@ class WorldConfig:
         ow, oh = self.offscreen_size
         if ow < self.overhead_size[0] or oh < self.overhead_size[1]:
             raise ConfigError(f"offscreen_size {self.offscreen_size} must hold overhead_size {self.overhead_size}")
+
+    @property
+    def reach_centre_xy(self) -> tuple[float, float]:
+        """The middle of the reach box (m): the overhead camera is above it."""
+        return sum(self.reach_x_m) / 2, sum(self.reach_y_m) / 2
+
+
+def robot_mjcf_path(value: str, *, option: str = "--robot-mjcf") -> str:
+    """A robot model's path checked to be a file; raises ConfigError naming ``option`` and what the model needs."""
+    if not Path(value).is_file():
+        raise ConfigError(f"{option} {value}: no such file; give the path of a Panda MJCF with the joints "
+                          "joint1..joint7, finger_joint1, finger_joint2 and a body 'hand'")
+    return value
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -123,7 +135,7 @@ def overhead_view_box(config: WorldConfig) -> tuple[tuple[float, float], tuple[f
     """
     half_x = config.overhead_height_m * math.tan(math.radians(config.overhead_fovy_deg) / 2)
     half_y = half_x * config.overhead_size[0] / config.overhead_size[1]
-    cx, cy = sum(config.reach_x_m) / 2, sum(config.reach_y_m) / 2
+    cx, cy = config.reach_centre_xy
     mx, my = half_x - config.view_margin_m, half_y - config.view_margin_m
     return (cx - mx, cx + mx), (cy - my, cy + my)
 
@@ -193,8 +205,7 @@ def _add_room(spec: mujoco.MjSpec) -> None:
 
 
 def _add_cameras(spec: mujoco.MjSpec, config: WorldConfig) -> None:
-    cx = sum(config.reach_x_m) / 2
-    cy = sum(config.reach_y_m) / 2
+    cx, cy = config.reach_centre_xy
     # Image right = world −y, image up = world +x: the robot is at the bottom of the image.
     spec.worldbody.add_camera(name="overhead", pos=[cx, cy, TABLE_TOP_Z + config.overhead_height_m],
                               quat=_quat_from_axes((0, -1, 0), (1, 0, 0)), fovy=config.overhead_fovy_deg,

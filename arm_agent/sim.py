@@ -35,15 +35,16 @@ class CellSim:
         self.model = model
         self.data = data if data is not None else mujoco.MjData(model)
         self.realtime = realtime
-        self.arm_act = np.array([_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in franka.ARM_ACTUATORS])
-        self.grip_act = _id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, franka.GRIPPER_ACTUATOR)
-        joints = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in franka.ARM_JOINTS]
-        fingers = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in franka.FINGER_JOINTS]
+        act, joint = mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_JOINT
+        self.arm_act = np.array([franka.require_id(model, act, n) for n in franka.ARM_ACTUATORS])
+        self.grip_act = franka.require_id(model, act, franka.GRIPPER_ACTUATOR)
+        joints = [franka.require_id(model, joint, n) for n in franka.ARM_JOINTS]
+        fingers = [franka.require_id(model, joint, n) for n in franka.FINGER_JOINTS]
         self.qpos_adr = np.array([model.jnt_qposadr[j] for j in joints])
         self.dof_adr = np.array([model.jnt_dofadr[j] for j in joints])
         self.finger_adr = np.array([model.jnt_qposadr[j] for j in fingers])
-        self.tcp_site = _id(model, mujoco.mjtObj.mjOBJ_SITE, franka.TCP_SITE)
-        self.object_body = _id(model, mujoco.mjtObj.mjOBJ_BODY, object_body) if object_body else -1
+        self.tcp_site = franka.require_id(model, mujoco.mjtObj.mjOBJ_SITE, franka.TCP_SITE)
+        self.object_body = franka.require_id(model, mujoco.mjtObj.mjOBJ_BODY, object_body) if object_body else -1
         self._anchor: tuple[float, float] | None = None
 
     # ---------------------------------------------------------------- reading
@@ -73,7 +74,7 @@ class CellSim:
 
     def object_position(self) -> np.ndarray:
         if self.object_body < 0:
-            raise ConfigError("this world has no object body to follow")
+            raise ConfigError("this sim follows no object: give CellSim the object's body (object_body=)")
         return self.data.xpos[self.object_body].copy()
 
     def settled(self, *, tol_rad_s: float = 0.02) -> bool:
@@ -108,11 +109,3 @@ class CellSim:
             time.sleep(ahead)
         elif ahead < -_MAX_LAG_S:
             self._anchor = (now, self.time_s)
-
-
-def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
-    idx = mujoco.mj_name2id(model, kind, name)
-    if idx < 0:
-        raise ConfigError(f"the world's model has no {kind.name.removeprefix('mjOBJ_').lower()} {name!r}; "
-                          f"the arm needs the names of arm_agent.franka")
-    return idx

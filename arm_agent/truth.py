@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from arm_agent.world import sim_time_ns
+from shared.annotations import wrap_half_turn
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
 
 _AXIS_PROBE_M = 0.02
@@ -70,8 +71,7 @@ def annotated_grasp(model: mujoco.MjModel, data: mujoco.MjData, *, center_world:
     axis = np.asarray(axis_world, dtype=float)
     ua, va, _ = project(model, data, frame, center + _AXIS_PROBE_M * axis)
     ub, vb, _ = project(model, data, frame, center - _AXIS_PROBE_M * axis)
-    angle = math.atan2(va - vb, ua - ub)
-    angle = (angle + math.pi / 2) % math.pi - math.pi / 2  # the axis has no direction: [−π/2, π/2)
+    angle = wrap_half_turn(math.atan2(va - vb, ua - ub))  # the axis has no direction: [−π/2, π/2)
     return Grasp(
         header=Header.now(stamp_ns=stamp), request_id=request_id, frame=frame, pixel=(u, v), refined_pixel=(u, v),
         angle_rad=angle, depth_m=float(p_cam[2]), p_camera=tuple(float(x) for x in p_cam),

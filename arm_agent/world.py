@@ -16,7 +16,6 @@ API: :class:`World` (``model``, ``data``, ``scene``, ``model_id``,
 from __future__ import annotations
 
 import uuid
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -24,7 +23,8 @@ import numpy as np
 from arm_agent import franka
 from arm_agent.objects import LIBRARY, get_object
 from arm_agent.scene import (CAMERAS, OBJECT_BODY, OBJECT_JOINT, TABLE_TOP_Z, Scene, WorldConfig, build_spec,
-                             draw_scene, overhead_view_box)
+                             draw_scene, overhead_view_box, robot_mjcf_path)
+from shared.annotations import pose_matrix
 from shared.errors import ConfigError
 from shared.messages import GraspAnnotation, Header, Pose, SimModel, SimState
 
@@ -43,10 +43,8 @@ def sim_time_ns(data: mujoco.MjData) -> int:
 
 def annotation_to_world(grasp: GraspAnnotation, pose: Pose) -> GraspAnnotation:
     """``grasp`` (object frame) expressed in the world, given the object's pose."""
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, np.asarray(pose.q_wxyz, dtype=float))
-    R = R.reshape(3, 3)
-    center = R @ np.asarray(grasp.center) + np.asarray(pose.p)
+    R, p = pose_matrix(pose)
+    center = R @ np.asarray(grasp.center) + p
     axis = R @ np.asarray(grasp.axis)
     return GraspAnnotation(center=tuple(float(v) for v in center), axis=tuple(float(v) for v in axis),
                            width_m=grasp.width_m, label=grasp.label)
@@ -142,12 +140,3 @@ def load_world_mjcf(mjcf: str, assets: dict[str, bytes] | None = None) -> mujoco
         return mujoco.MjModel.from_xml_string(mjcf, assets or {})
     except ValueError as exc:
         raise ConfigError(f"the cell's MJCF does not compile: {exc}") from exc
-
-
-
-def robot_mjcf_path(value: str) -> str:
-    """A ``--robot-mjcf`` value checked to be a file; raises ConfigError saying what is needed."""
-    if not Path(value).is_file():
-        raise ConfigError(f"--robot-mjcf {value}: no such file; give the path of a Panda MJCF with the joints "
-                          "joint1..joint7, finger_joint1, finger_joint2 and a body 'hand'")
-    return value

@@ -57,13 +57,13 @@ def test_object_builds_alone_and_weighs_like_the_real_thing(name):
 
 @pytest.mark.parametrize("name", object_names())
 def test_annotations_are_grasps_a_franka_hand_can_make(name):
-    for grasp in get_object(name).grasps:
-        assert 0.0 < grasp.width_m <= MAX_GRASP_WIDTH_M
-        assert np.linalg.norm(grasp.axis) == pytest.approx(1.0)
+    for ann in get_object(name).grasps:
+        assert 0.0 < ann.width_m <= MAX_GRASP_WIDTH_M
+        assert np.linalg.norm(ann.axis) == pytest.approx(1.0)
         # Top-down: the part runs horizontally, the pads reach it above the table.
-        assert abs(grasp.axis[2]) < 0.1
-        assert grasp.center[2] >= 0.0115
-        assert grasp.label
+        assert abs(ann.axis[2]) < 0.1
+        assert ann.center[2] >= 0.0115
+        assert ann.label
 
 
 @pytest.mark.parametrize("name", object_names())
@@ -78,8 +78,8 @@ def test_object_dropped_on_the_table_settles_where_it_was_put_and_stays_upright(
     assert abs(pose.p[2] - TABLE_TOP_Z) < 0.005
     assert _tilt_deg(pose.q_wxyz) < 5.0
     assert np.linalg.norm(world.data.qvel[-6:]) < 0.02
-    for grasp in world.annotations_world():
-        assert grasp.center[2] - TABLE_TOP_Z >= 0.011
+    for ann in world.annotations_world():
+        assert ann.center[2] - TABLE_TOP_Z >= 0.011
 
 
 # A scripted top-down pick with the gripper actuator: a small IK places the
@@ -166,11 +166,11 @@ def test_a_top_down_pick_on_the_primary_annotation_lifts_the_object(world, name)
 @pytest.mark.parametrize("name", object_names())
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_every_annotation_is_pickable_top_down(world, name, seed):
-    for index, grasp in enumerate(get_object(name).grasps):
+    for index, ann in enumerate(get_object(name).grasps):
         world.reset(seed=seed, object_name=name)
         lift, width = scripted_pick(world, index)
-        assert lift > 0.10, grasp.label
-        assert width == pytest.approx(grasp.width_m, abs=0.004), grasp.label
+        assert lift > 0.10, ann.label
+        assert width == pytest.approx(ann.width_m, abs=0.004), ann.label
         assert world.model.body(OBJECT_BODY).id >= 0
 
 

@@ -21,13 +21,14 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from arm_agent.limits import GRIPPER_WIDTH_MAX_M
 from shared.messages import GraspAnnotation
 
 Rgba = tuple[float, float, float, float]
 Palette = Mapping[str, Rgba]
 Vec3 = tuple[float, float, float]
 
-MAX_GRASP_WIDTH_M = 0.08  # the Franka hand's opening
+MAX_GRASP_WIDTH_M = GRIPPER_WIDTH_MAX_M  # the Franka hand's opening
 MIN_MASS_KG = 0.05
 MAX_MASS_KG = 0.6
 
