@@ -50,10 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
-        if exc.name and module_name.startswith(exc.name):
-            print(f"oracle-grasp {name}: not built yet in this version", file=sys.stderr)
-            return 3
-        raise
+        if not (exc.name and module_name.startswith(exc.name)):
+            raise  # the command's module is there; something it imports is missing
+        module = None
     func = getattr(module, func_name or "main", None)
     if func is None:
         print(f"oracle-grasp {name}: not built yet in this version", file=sys.stderr)

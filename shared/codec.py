@@ -27,7 +27,7 @@ import msgpack
 import numpy as np
 
 from shared.errors import SchemaError
-from shared.wire_decode import ALLOWED_DTYPES, MAX_ARRAY_BYTES, MAX_ARRAY_NDIM, from_wire  # noqa: F401 (re-exported)
+from shared.wire_decode import from_wire
 
 ENCODING_PREFIX = "application/msgpack"
 # From this size on, byte strings (images, arrays) are joined into the payload
@@ -54,7 +54,12 @@ def registry() -> dict[str, type]:
 
 def zenoh_encoding(cls_or_msg: Any) -> str:
     """The Zenoh encoding string of a message type: ``application/msgpack;oracle.Grasp/1``."""
-    return f"{ENCODING_PREFIX};{cls_or_msg.SCHEMA}/{cls_or_msg.VERSION}"
+    return format_encoding(cls_or_msg.SCHEMA, cls_or_msg.VERSION)
+
+
+def format_encoding(schema: str, version: int | str) -> str:
+    """``("oracle.Grasp", 1)`` → ``"application/msgpack;oracle.Grasp/1"``, the inverse of :func:`parse_encoding`."""
+    return f"{ENCODING_PREFIX};{schema}/{version}"
 
 
 def parse_encoding(encoding: str) -> tuple[str, int] | None:

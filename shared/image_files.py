@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from shared.errors import ConfigError
+from shared.images import depth_m_from_mm, valid_depth_m
 from shared.messages import Intrinsics, Pose
 
 INTRINSICS_KEYS = ("fx", "fy", "cx", "cy")
@@ -55,7 +56,7 @@ def load_depth(path: str | Path) -> np.ndarray:
         channels = 1 if mm.ndim == 2 else mm.shape[2]
         raise ImageFileError(f"depth map {path}: expected a single-channel 16-bit PNG in millimetres, "
                              f"got {mm.dtype} with {channels} channel(s)")
-    return mm.astype(np.float32) * np.float32(0.001)
+    return depth_m_from_mm(mm)
 
 
 def _depth_npy(path: Path) -> np.ndarray:
@@ -68,7 +69,7 @@ def _depth_npy(path: Path) -> np.ndarray:
     if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
         raise ImageFileError(f"depth map {path}: expected an (h, w) float array in metres, "
                              f"got {depth.shape} {depth.dtype}")
-    return np.where(np.isfinite(depth) & (depth > 0), depth, 0).astype(np.float32)
+    return valid_depth_m(depth).astype(np.float32)
 
 
 def load_camera(path: str | Path) -> tuple[Intrinsics, Pose | None]:

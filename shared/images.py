@@ -30,6 +30,7 @@ from shared.errors import SchemaError
 from shared.messages import Image
 
 RGB_ENCODINGS = ("rgb8", "png", "jpeg")
+COLOUR_DECODINGS = ("rgb8", "bgr8", "mono8", "jpeg", "png")
 DEPTH_ENCODINGS = ("depth_f32_m", "depth_u16_mm", "png_depth_u16_mm")
 DEFAULT_JPEG_QUALITY = 90
 # zlib level 1: at 640x480 it is several times faster than OpenCV's default 3
@@ -73,7 +74,7 @@ def encode_depth(depth_m: np.ndarray, encoding: str = "depth_f32_m", *, png_leve
     if depth_m.ndim != 2 or not np.issubdtype(depth_m.dtype, np.floating):
         raise ValueError(f"depth image: expected an (H, W) float array in metres, got {depth_m.shape} {depth_m.dtype}")
     h, w = depth_m.shape
-    clean = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0)
+    clean = valid_depth_m(depth_m)
     if encoding == "depth_f32_m":
         return Image(encoding=encoding, width=w, height=h, data=clean.astype("<f4").tobytes())
     mm = np.rint(np.minimum(clean, MAX_DEPTH_U16_M) * 1000.0).astype(np.uint16)
@@ -101,7 +102,7 @@ def decode_rgb(image: Image) -> np.ndarray:
             return cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
         return np.repeat(arr, 3, axis=2) if enc == "mono8" else arr.copy()  # writable, like every other path
     if enc not in ("jpeg", "png"):
-        raise SchemaError(_SCHEMA, "encoding", f"a colour encoding {['rgb8', 'bgr8', 'mono8', 'jpeg', 'png']}", repr(enc))
+        raise SchemaError(_SCHEMA, "encoding", f"a colour encoding {list(COLOUR_DECODINGS)}", repr(enc))
     arr = _imdecode(image, cv2.IMREAD_COLOR)
     return cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
 
@@ -123,10 +124,20 @@ def decode_depth_m(image: Image) -> np.ndarray:
             raise SchemaError(_SCHEMA, "data", "a single-channel 16-bit PNG", f"{mm.dtype} with shape {mm.shape}")
     else:
         raise SchemaError(_SCHEMA, "encoding", f"a depth encoding {list(DEPTH_ENCODINGS)}", repr(enc))
-    return mm.astype(np.float32) * np.float32(0.001)
+    return depth_m_from_mm(mm)
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def valid_depth_m(depth_m: np.ndarray) -> np.ndarray:
+    """``depth_m`` with every depth that is no reading (NaN, ±inf, ≤ 0) set to 0, in its own dtype."""
+    return np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0)
+
+
+def depth_m_from_mm(mm: np.ndarray) -> np.ndarray:
+    """uint16 millimetres (0 = no reading) as float32 metres."""
+    return mm.astype(np.float32) * np.float32(0.001)
 
 
 def _imencode(ext: str, arr: np.ndarray, params: list[int]) -> bytes:

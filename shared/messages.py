@@ -225,12 +225,6 @@ class Grasp:
         _require(self.status in GRASP_STATUSES, "status", f"one of {list(GRASP_STATUSES)}")
 
 
-@dataclass(frozen=True, kw_only=True)
-class JointLimits:
-    lower: tuple[float, ...]
-    upper: tuple[float, ...]
-
-
 @message
 @dataclass(frozen=True, kw_only=True)
 class ArmState:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from shared.errors import ConfigError
+from shared.keys import DEFAULT_PREFIX
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, ZenohSettings
 
@@ -25,7 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", "-e", action="append", default=[], metavar="ENDPOINT",
                    help="another router to connect to (repeatable)")
     p.add_argument("--config", dest="zenoh_config", metavar="FILE.json5", help="Zenoh config file (JSON5), e.g. deploy/router.json5")
-    p.add_argument("--prefix", default="oracle", help="key prefix of the cell (for the router's liveliness token)")
+    p.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix of the cell (for the router's liveliness token)")
     p.add_argument("-v", "--verbose", action="count", default=0)
     return p
 

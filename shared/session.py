@@ -59,7 +59,10 @@ class ZenohSettings:
             raise ConfigError("--mode client needs --connect ENDPOINT (the router), e.g. --connect tcp/127.0.0.1:7447")
         if self.config_file is not None and not Path(self.config_file).is_file():
             raise ConfigError(f"--config {self.config_file}: no such file")
-        Keys(self.prefix)  # validates the prefix
+        try:
+            Keys(self.prefix)
+        except ValueError as exc:  # the agents' CLIs report ConfigError as a usage error, not a traceback
+            raise ConfigError(f"--prefix: {exc}") from exc
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -156,7 +159,8 @@ class AgentRuntime:
         self._install_signals()
         try:
             self.session = self._given_session or open_session(self.settings, stop=self.stop, log=self.log)
-            self._token = self.session.liveliness().declare_token(self.keys.alive(self.role, self.ident))
+            # Tracked like every entity: a borrowed session outlives us, our token must not.
+            self.declare(self.session.liveliness().declare_token(self.keys.alive(self.role, self.ident)))
         except BaseException:
             self._close()
             raise

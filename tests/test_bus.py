@@ -119,3 +119,13 @@ def test_clients_resume_quickly_after_a_router_restart():
         finally:
             sub.undeclare()
             router.stop()
+
+
+def test_an_invalid_prefix_is_a_config_error_naming_the_flag():
+    import pytest
+
+    from shared.errors import ConfigError
+    from shared.session import ZenohSettings
+
+    with pytest.raises(ConfigError, match=r"--prefix: invalid prefix 'lab/\*'"):
+        ZenohSettings(prefix="lab/*")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -78,6 +79,13 @@ def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="count", default=0)
 
 
+def cell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None = None) -> CellOptions:
+    """The CellOptions of the flags :func:`add_cell_arguments` added; raises OracleGraspError."""
+    return CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
+                       realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=log_dir,
+                       robot_mjcf=args.robot_mjcf)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="oracle-grasp demo", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -135,7 +143,7 @@ def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: fl
         index=index, object_name=result.object_name or scene.model.object_name, status=result.status,
         success=result.success, reason=result.reason,
         pixel=tuple(grasp.pixel) if ok else None,
-        angle_deg=(grasp.angle_rad * 180 / 3.141592653589793) if ok else None,
+        angle_deg=math.degrees(grasp.angle_rad) if ok else None,
         plan_s=result.timings_s.get("plan"), oracle_s=grasp.timings_s.get("oracle_wait") if grasp else None,
         grasp_s=grasp.timings_s.get("total") if grasp else None, lift_m=result.lift_height_m, overlay=overlay,
     )
@@ -176,9 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else (lambda s: print(s, flush=True))
     interrupt_on_sigterm()
     try:
-        opts = CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
-                           realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=out / "logs",
-                           robot_mjcf=args.robot_mjcf)
+        opts = cell_options(args, log_dir=out / "logs", record=record)
     except OracleGraspError as exc:
         print(f"oracle-grasp demo: error: {exc}", file=sys.stderr)
         return 2

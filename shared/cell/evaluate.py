@@ -17,11 +17,10 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
-
 from shared.annotations import SceneHint, project_annotations
 from shared.cell import report
 from shared.cell.client import CellClient, StepTimeout
-from shared.cell.demo import CellOptions, add_cell_arguments, cell_specs, default_out
+from shared.cell.demo import add_cell_arguments, cell_options, cell_specs, default_out
 from shared.cell.launcher import AgentDied, Cell, interrupt_on_sigterm
 from shared.cell.metrics import axis_error_deg, closest
 from shared.cell.progress import Progress
@@ -104,14 +103,15 @@ def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[st
         progress.step(f"{obj} #{trial} {name}")
     state = client.latest_state()
     result, grasp = client.pick()
-    if grasp is not None:
-        row = score(grasp, _hint(scene.model, state, grasp), variant="full", **ident)
+    hint = _hint(scene.model, state, grasp) if grasp is not None else None
+    if hint is not None:
+        row = score(grasp, hint, variant="full", **ident)
     else:
         row = Trial(status=result.status, error=result.reason, variant="full", **ident)
     rows.append(Trial(**{**asdict(row), "success": result.success, "lift_m": result.lift_height_m}))
     jpeg = client.latest_overlay_jpeg()
-    if jpeg is not None and grasp is not None and trial == 0:
-        sheet[obj] = report.annotate_overlay(jpeg, _hint(scene.model, state, grasp))
+    if jpeg is not None and hint is not None and trial == 0:
+        sheet[obj] = report.annotate_overlay(jpeg, hint)
     progress.step(f"{obj} #{trial} pick: {'success' if result.success else result.status}")
     return rows
 
@@ -141,9 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or default_out("eval")
     interrupt_on_sigterm()
     try:
-        opts = CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
-                           realtime=args.realtime, camera_rate_hz=args.camera_rate, log_dir=out / "logs",
-                           robot_mjcf=args.robot_mjcf)
+        opts = cell_options(args, log_dir=out / "logs")
     except OracleGraspError as exc:
         print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
         return 2

@@ -31,13 +31,18 @@ def closest(point: Sequence[float], candidates: Sequence[Sequence[float]]) -> tu
     return i, float(d[i])
 
 
+def _finite(values: Sequence[float | None]) -> np.ndarray:
+    """The values that are numbers: a trial without a measure (None, NaN) counts in no aggregate."""
+    return np.asarray([x for x in values if x is not None and np.isfinite(x)], float)
+
+
 def rmse(errors: Sequence[float]) -> float:
-    e = np.asarray([x for x in errors if x is not None and np.isfinite(x)], float)
+    e = _finite(errors)
     return float(np.sqrt(np.mean(e**2))) if e.size else float("nan")
 
 
 def mae(errors: Sequence[float]) -> float:
-    e = np.asarray([x for x in errors if x is not None and np.isfinite(x)], float)
+    e = _finite(errors)
     return float(np.mean(np.abs(e))) if e.size else float("nan")
 
 
@@ -52,7 +57,7 @@ class MeanStd:
 
 
 def mean_std(values: Sequence[float]) -> MeanStd:
-    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], float)
+    v = _finite(values)
     if v.size == 0:
         return MeanStd(float("nan"), float("nan"), 0)
     return MeanStd(float(v.mean()), float(v.std()), int(v.size))

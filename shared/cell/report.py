@@ -44,8 +44,8 @@ def tables(rows: list, *, oracle: str, wall_s: float) -> dict[str, Any]:
         per_object[obj] = cell
     columns = [c[0] for c in TABLE2_COLUMNS] + ["success %"]
     totals = {c: asdict(mean_std([per_object[o][c] for o in objects])) for c in columns}
-    table1 = {v: {"NRMSE x1e2": asdict(mean_std([t.nrmse_x100 for r in [by[(o, v)] for o in objects] for t in r])),
-                  "MAE deg": asdict(mean_std([t.ori_err_deg for r in [by[(o, v)] for o in objects] for t in r]))}
+    table1 = {v: {"NRMSE x1e2": asdict(mean_std([t.nrmse_x100 for o in objects for t in by[(o, v)]])),
+                  "MAE deg": asdict(mean_std([t.ori_err_deg for o in objects for t in by[(o, v)]]))}
               for v in variants if v in ("full", "no_scp")}
     full = [r for r in rows if r.variant == "full"]
     k_rows = {v: {"NRMSE x1e2": asdict(mean_std([t.nrmse_x100 for t in rows if t.variant == v])),

@@ -67,6 +67,7 @@ def record_main(argv: list[str]) -> int:
 
 
 def _record(args: argparse.Namespace, argv: list[str]) -> int:
+    from shared.keys import Keys
     from shared.recording.errors import RecordingError
     from shared.recording.recorder import Recorder, RecorderConfig
     from shared.recording.recover import recover_leftovers
@@ -76,7 +77,7 @@ def _record(args: argparse.Namespace, argv: list[str]) -> int:
     settings = settings_from_args(args)
     started = datetime.datetime.now(datetime.timezone.utc)
     output = args.output or Path(f"recording_{started:%Y%m%d_%H%M%S}{wk.MCAP_SUFFIX}")
-    rec_config = RecorderConfig(keys=tuple(args.keys or [f"{settings.prefix}/**"]), exclude=tuple(args.exclude))
+    rec_config = RecorderConfig(keys=tuple(args.keys or [Keys(settings.prefix).everything()]), exclude=tuple(args.exclude))
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration {args.duration}: expected > 0 s")
     metadata = {

@@ -38,6 +38,7 @@ _CHANNEL_TYPES = {
     "JointStates": fc.JointStatesChannel, "FrameTransforms": fc.FrameTransformsChannel,
 }
 Output = tuple[str, Any]  # (topic, Foxglove message)
+_COMPRESSIONS = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4}  # any other name: none
 
 
 @dataclass(kw_only=True)
@@ -94,8 +95,7 @@ def export_foxglove(source: Path, output: Path, *, compression: str = "zstd") ->
     source, output = Path(source), Path(output)
     if output.exists():
         raise RecordingError(f"{output} exists: choose another --foxglove name or move it away")
-    options = MCAPWriteOptions(compression=MCAPCompression.Zstd if compression == "zstd" else
-                               MCAPCompression.Lz4 if compression == "lz4" else None)
+    options = MCAPWriteOptions(compression=_COMPRESSIONS.get(compression))
     context = foxglove.Context()
     stats = ExportStats()
     writer = foxglove.open_mcap(output, context=context, writer_options=options)

@@ -15,13 +15,13 @@ import math
 import foxglove.messages as fm
 
 from shared.images import decode_depth_m
-from shared.messages import ArmState, Grasp, Image, Pose, RgbdFrame
+from shared.messages import RAW_IMAGE_BYTES_PER_PIXEL, ArmState, Grasp, Image, Pose, RgbdFrame
 
 WORLD_FRAME = "world"
 # MuJoCo camera frame → optical frame: π about x, as (x, y, z, w).
 _OPTICAL = fm.Quaternion(x=1.0, y=0.0, z=0.0, w=0.0)
-_RAW_ENCODINGS = {"rgb8": ("rgb8", 3), "bgr8": ("bgr8", 3), "mono8": ("mono8", 1),
-                  "depth_f32_m": ("32FC1", 4), "depth_u16_mm": ("16UC1", 2)}
+# Raw encodings by their Foxglove (ROS) names; bytes per pixel come from the wire contract.
+_RAW_ENCODINGS = {"rgb8": "rgb8", "bgr8": "bgr8", "mono8": "mono8", "depth_f32_m": "32FC1", "depth_u16_mm": "16UC1"}
 AXIS_HALF_LENGTH_PX = 40.0
 FINGER_HALF_LENGTH_PX = 15.0
 _RED, _GREEN, _BLUE, _YELLOW = (fm.Color(r=1, g=0.1, b=0.1, a=1), fm.Color(r=0.1, g=0.9, b=0.2, a=1),
@@ -43,9 +43,9 @@ def image(img: Image, *, stamp_ns: int, frame_id: str) -> fm.RawImage | fm.Compr
     CompressedImage, 16-bit depth PNG decoded to float metres (32FC1)."""
     ts = timestamp(stamp_ns)
     if img.encoding in _RAW_ENCODINGS:
-        encoding, bpp = _RAW_ENCODINGS[img.encoding]
         return fm.RawImage(timestamp=ts, frame_id=frame_id, width=img.width, height=img.height,
-                           encoding=encoding, step=img.width * bpp, data=img.data)
+                           encoding=_RAW_ENCODINGS[img.encoding],
+                           step=img.width * RAW_IMAGE_BYTES_PER_PIXEL[img.encoding], data=img.data)
     if img.encoding == "png_depth_u16_mm":
         depth = decode_depth_m(img)
         return fm.RawImage(timestamp=ts, frame_id=frame_id, width=img.width, height=img.height,

@@ -15,11 +15,10 @@ from pathlib import Path
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
 
 from shared.recording import well_known as wk
 from shared.recording.errors import RecordingError
-from shared.recording.recover import check_magic, read_records
+from shared.recording.recover import check_magic, chunk_records, read_records
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -117,7 +116,7 @@ def _scan(path: Path, stream, library: str, profile: str) -> RecordingInfo:
         if isinstance(record, str):
             note = f"not indexed, {record}; `oracle-grasp mcap recover {path}` makes an indexed copy"
             break
-        inner = _inner(record)
+        inner = chunk_records(record) if isinstance(record, Chunk) else [record]
         if inner is None:
             note = f"not indexed, stopped at a damaged chunk; `oracle-grasp mcap recover {path}` makes an indexed copy"
             break
@@ -137,15 +136,6 @@ def _scan(path: Path, stream, library: str, profile: str) -> RecordingInfo:
     return RecordingInfo(path=path, size_bytes=path.stat().st_size, library=library, profile=profile, indexed=False,
                          start_ns=min(times, default=0), end_ns=max(times, default=0),
                          channels=infos, metadata=metadata, attachments=attachments, note=note)
-
-
-def _inner(record: object) -> list[object] | None:
-    if not isinstance(record, Chunk):
-        return [record]
-    try:
-        return breakup_chunk(record, validate_crc=True)
-    except (McapError, ValueError, RuntimeError):
-        return None
 
 
 def format_info(info: RecordingInfo) -> str:

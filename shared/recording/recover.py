@@ -138,6 +138,14 @@ def read_records(stream: IO[bytes]) -> Iterator[object]:
         yield f"damaged record ({type(exc).__name__}: {exc})"
 
 
+def chunk_records(chunk: Chunk) -> list[object] | None:
+    """The records inside ``chunk``; None when its CRC or its compression is damaged."""
+    try:
+        return breakup_chunk(chunk, validate_crc=True)
+    except _DAMAGE:
+        return None
+
+
 class _Copier:
     """Writes the records that survived into a fresh, indexed MCAP file."""
 
@@ -164,9 +172,8 @@ class _Copier:
         return False, "end of file (no footer)"
 
     def _chunk(self, chunk: Chunk) -> bool:
-        try:
-            inner = breakup_chunk(chunk, validate_crc=True)
-        except _DAMAGE:
+        inner = chunk_records(chunk)
+        if inner is None:
             return False
         for record in inner:
             self._record(record, compression=chunk.compression)
@@ -176,7 +183,7 @@ class _Copier:
         if self._writer is None:
             self._writer = Writer(self._stream, compression=_COMPRESSION.get(compression, CompressionType.ZSTD),
                                   use_summary_offsets=False)
-            self._writer.start(library=f"oracle-grasp/{wk.package_version()}")
+            self._writer.start(library=wk.library())
         return self._writer
 
     def _record(self, record: object, *, compression: str) -> None:

@@ -3,12 +3,13 @@ the MCAP message encodings and the metadata record of a recording."""
 
 from __future__ import annotations
 
+import functools
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from mcap.records import Channel, Schema
 
-from shared.codec import ENCODING_PREFIX, parse_encoding
+from shared.codec import ENCODING_PREFIX, format_encoding, parse_encoding
 
 MSGPACK = "msgpack"  # registered MCAP message encoding (mcap spec, well-known encodings)
 # Zenoh's own default encoding: what a sample put without one carries.
@@ -25,11 +26,18 @@ MCAP_SUFFIX = ".mcap"
 ACTIVE_SUFFIX = ".active"
 
 
+@functools.cache
 def package_version() -> str:
+    """The installed oracle-grasp version (``0+source`` when run from a checkout); looked up once."""
     try:
         return version("oracle-grasp")
     except PackageNotFoundError:
         return "0+source"
+
+
+def library() -> str:
+    """The MCAP header's ``library`` of every file this package writes."""
+    return f"oracle-grasp/{package_version()}"
 
 
 def message_encoding(zenoh_encoding: str) -> str:
@@ -55,7 +63,7 @@ def zenoh_encoding_of(channel: Channel) -> str:
     if meta.get(META_ENCODING):
         return meta[META_ENCODING]
     if channel.message_encoding == MSGPACK and meta.get(META_SCHEMA) and meta.get(META_VERSION):
-        return f"{ENCODING_PREFIX};{meta[META_SCHEMA]}/{meta[META_VERSION]}"
+        return format_encoding(meta[META_SCHEMA], meta[META_VERSION])
     return channel.message_encoding or ZENOH_DEFAULT_ENCODING
 
 

@@ -84,7 +84,7 @@ class McapFile:
             # Summary offsets pointing at empty groups trip independent checkers (FIELD-NOTES).
             use_summary_offsets=False,
         )
-        self._mcap.start(library=f"oracle-grasp/{wk.package_version()}")
+        self._mcap.start(library=wk.library())
         self._mcap.add_metadata(wk.RECORDING_METADATA, {**config.metadata, "split_index": str(index)})
         self._mcap.flush()
         self._channels: dict[tuple[str, str], int] = {}
