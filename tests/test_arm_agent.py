@@ -322,7 +322,11 @@ def test_stop_halts_a_pick_in_motion(bus, client_session) -> None:
     assert np.abs(np.array(later.q) - stopped.q).max() < 0.03
     np.testing.assert_allclose(still.q, later.q, atol=1e-3)
     _, traj, _ = trajectories.wait_for(lambda _k, t, _kind: t.request_id == "s1")
-    assert np.abs(np.array(still.q) - traj.q[-1]).max() > 0.05
+    # The plan had motion left after the stop (lift, place, return) that the arm never made.
+    # (Its last sample is no reference: a pick ends back at the observe pose it started from.)
+    t_stop = (stopped.header.stamp_ns - traj.header.stamp_ns) / 1e9
+    left = traj.q[traj.t_s >= t_stop]
+    assert np.abs(left - np.array(still.q)).max() > 0.05
     # "home" brings it back to the observe pose, with a plan of its own published first.
     command(client_session, "home")
     _, home, _ = trajectories.wait_for(lambda _k, t, _kind: t.request_id == "" and t.segments[-1] == "observe")
