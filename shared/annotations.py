@@ -66,8 +66,10 @@ class SceneHint:
 
 
 def wrap_half_turn(angle_rad: float) -> float:
-    """An undirected axis angle folded into [−π/2, π/2)."""
-    return float((angle_rad + np.pi / 2) % np.pi - np.pi / 2)
+    """An undirected axis angle folded into [−π/2, π/2) (an axis and its opposite are the same)."""
+    wrapped = float((angle_rad + np.pi / 2) % np.pi - np.pi / 2)
+    # Rounding can land exactly on +π/2, which the half-open range excludes.
+    return -np.pi / 2 if wrapped >= np.pi / 2 else wrapped
 
 
 def pose_matrix(pose: Pose) -> tuple[np.ndarray, np.ndarray]:

@@ -159,3 +159,10 @@ def test_wrong_qpos_length_says_what_is_needed(rendered):
 def test_broken_mjcf_is_an_annotation_error(rendered):
     with pytest.raises(AnnotationError, match="does not compile"):
         project_annotations(sim_model(model_id="broken", mjcf="<mujoco><worldbody>"), np.zeros(7), rendered[3])
+
+
+def test_wrap_half_turn_stays_in_its_half_open_range():
+    for a in (np.pi / 2, -np.pi / 2, np.nextafter(np.pi / 2, 0.0), 3 * np.pi / 2, -1e-17, 7.0):
+        w = wrap_half_turn(a)
+        assert -np.pi / 2 <= w < np.pi / 2, a
+    assert wrap_half_turn(np.pi / 2) == -np.pi / 2

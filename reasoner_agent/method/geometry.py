@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from shared.annotations import wrap_half_turn
+
 # Below this spread (px²) the centres give no direction (e.g. every pick the same cell).
 DEGENERATE_VARIANCE_PX2 = 1e-6
 
@@ -90,12 +92,6 @@ def _axis_of(cov: np.ndarray) -> float | None:
         return None
     vx, vy = vectors[:, -1]
     return wrap_half_turn(math.atan2(vy, vx))
-
-
-def wrap_half_turn(angle_rad: float) -> float:
-    """An axis angle in [−π/2, π/2) (an axis and its opposite are the same)."""
-    wrapped = (angle_rad + math.pi / 2.0) % math.pi - math.pi / 2.0
-    return -math.pi / 2.0 if wrapped >= math.pi / 2.0 else wrapped
 
 
 def masks_axis(masks: list[np.ndarray]) -> float | None:
