@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.annotations import pose_matrix
+from shared.annotations import camera_to_world as shared_camera_to_world
+from shared.annotations import pixel_to_camera as shared_pixel_to_camera
 from shared.messages import FrameRef, Grasp
 
 # p_world and p_camera of one grasp may disagree by rounding and by depth
@@ -38,15 +39,12 @@ class DeprojectionError(ValueError):
 
 def camera_to_world(frame: FrameRef, p_camera_cv: np.ndarray) -> np.ndarray:
     """An OpenCV camera point (m) to the world."""
-    x, y, z = np.asarray(p_camera_cv, dtype=float)
-    R, p = pose_matrix(frame.T_world_camera)
-    return R @ np.array([x, -y, -z]) + p
+    return shared_camera_to_world(p_camera_cv, frame.T_world_camera)
 
 
 def pixel_to_camera(frame: FrameRef, u: float, v: float, depth_m: float) -> np.ndarray:
     """Pixel (u, v) at z-depth ``depth_m`` to an OpenCV camera point."""
-    k = frame.intrinsics
-    return np.array([(u - k.cx) / k.fx * depth_m, (v - k.cy) / k.fy * depth_m, depth_m])
+    return shared_pixel_to_camera(u, v, depth_m, frame.intrinsics)
 
 
 def deproject(grasp: Grasp) -> GraspPoint:

@@ -8,20 +8,16 @@ MuJoCo camera frame: p_mj = diag(1, −1, −1) · p_cv, p_world = R · p_mj + t
 
 from __future__ import annotations
 
-import numpy as np
-
 from reasoner_agent.method.result import GraspResult
-from shared.annotations import pose_matrix
+from shared.annotations import camera_to_world
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose, RgbdFrame, Vec3
 
-MJ_FROM_CV = np.diag([1.0, -1.0, -1.0])
 _NO_INTRINSICS = Intrinsics(fx=1.0, fy=1.0, cx=0.0, cy=0.0)
 
 
 def p_world_from_camera(p_camera: Vec3, T_world_camera: Pose) -> Vec3:
     """An OpenCV-camera point (m) in the world, through a MuJoCo-convention camera pose."""
-    R, t = pose_matrix(T_world_camera)
-    p = R @ (MJ_FROM_CV @ np.asarray(p_camera, dtype=float)) + t
+    p = camera_to_world(p_camera, T_world_camera)
     return (float(p[0]), float(p[1]), float(p[2]))
 
 

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shared.errors import OracleGraspError
-from shared.messages import FrameRef, Pose, SimModel
+from shared.messages import FrameRef, Intrinsics, Pose, SimModel
 
 if TYPE_CHECKING:
     import mujoco
@@ -164,15 +164,29 @@ def project_annotations(sim: SimModel, qpos: np.ndarray, frame: FrameRef) -> Sce
     )
 
 
+# OpenCV camera axes (x right, y down, z forward) ↔ MuJoCo's (x right, y up, z backward);
+# the flip is its own inverse.
+CV_FROM_MJ = np.diag([1.0, -1.0, -1.0])
+
+
+def pixel_to_camera(u: float, v: float, depth_m: float, intrinsics: Intrinsics) -> np.ndarray:
+    """Pixel (u, v) at z-depth ``depth_m`` (m) → point (3,) in the OpenCV camera frame."""
+    k = intrinsics
+    return np.array([(u - k.cx) * depth_m / k.fx, (v - k.cy) * depth_m / k.fy, depth_m])
+
+
+def camera_to_world(p_camera_cv, T_world_camera: Pose) -> np.ndarray:
+    """An OpenCV-camera point (m) → the world, through a MuJoCo-convention camera pose."""
+    R, p = pose_matrix(T_world_camera)
+    return R @ (CV_FROM_MJ @ np.asarray(p_camera_cv, dtype=float)) + p
+
+
 class _Camera:
     """A FrameRef's pinhole camera, in OpenCV axes (x right, y down, z forward)."""
 
-    # MuJoCo camera axes (x right, y up, z backward) to OpenCV's.
-    _CV_FROM_MJ = np.diag([1.0, -1.0, -1.0])
-
     def __init__(self, frame: FrameRef) -> None:
         R_world_cam, p_world_cam = pose_matrix(frame.T_world_camera)
-        self.R_cv_world = self._CV_FROM_MJ @ R_world_cam.T
+        self.R_cv_world = CV_FROM_MJ @ R_world_cam.T
         self.p_world_cam = p_world_cam
         k = frame.intrinsics
         self.f = np.array([k.fx, k.fy])

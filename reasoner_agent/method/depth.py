@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.annotations import pixel_to_camera
 from shared.messages import Intrinsics
 
 
@@ -99,8 +100,8 @@ def _closest_in_circles(depth, pixel, *, z_p, r_max, samples, layered, tie_m):
 
 def deproject(pixel: tuple[float, float], depth_m: float, intrinsics: Intrinsics) -> tuple[float, float, float]:
     """p_camera (m) of a pixel at z-depth ``depth_m``: OpenCV camera frame, x right, y down, z forward."""
-    u, v = pixel
-    return ((u - intrinsics.cx) * depth_m / intrinsics.fx, (v - intrinsics.cy) * depth_m / intrinsics.fy, depth_m)
+    x, y, z = pixel_to_camera(pixel[0], pixel[1], depth_m, intrinsics)
+    return (float(x), float(y), float(z))
 
 
 def _index(pixel: tuple[float, float], width: int, height: int) -> tuple[int, int]:

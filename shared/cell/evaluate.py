@@ -17,7 +17,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
-from shared.annotations import SceneHint, project_annotations
+from shared.annotations import SceneHint, pixel_to_camera, project_annotations
 from shared.cell import report
 from shared.cell.client import CellClient, StepTimeout
 from shared.cell.demo import add_cell_arguments, cell_options, cell_specs, default_out
@@ -66,8 +66,7 @@ def score(grasp: Grasp, hint: SceneHint, **ident) -> Trial:
         return Trial(status=grasp.status, error=grasp.error or "no annotations in view", **ident)
     anns = hint.annotations
     i_px, d_px = closest(grasp.pixel, [(a.u, a.v) for a in anns])
-    intr = grasp.frame.intrinsics
-    ann_cam = [((a.u - intr.cx) * a.depth_m / intr.fx, (a.v - intr.cy) * a.depth_m / intr.fy, a.depth_m) for a in anns]
+    ann_cam = [pixel_to_camera(a.u, a.v, a.depth_m, grasp.frame.intrinsics) for a in anns]
     pos_mm = closest(grasp.p_camera, ann_cam)[1] * 1000 if grasp.depth_m > 0 else None
     return Trial(
         status="ok", pos_err_mm=pos_mm, nrmse_x100=100 * d_px / hint.object_diameter_px if hint.object_diameter_px else None,
