@@ -219,10 +219,11 @@ class ArmAgent:
         timers["arm"].rate_hz = cfg.arm_rate_hz if mode in ("moving", "picking") else cfg.idle_arm_rate_hz
         if timers["sim"].due(now) or force:
             self._seq["sim"] += 1
-            self.rt.put(self.keys.sim_state(cfg.world), self.cell.sim_state(cfg.world, seq=self._seq["sim"]))
+            self.rt.put(self.keys.sim_state(cfg.world), self.cell.sim_state(cfg.world, seq=self._seq["sim"]), drop=True)
         if timers["arm"].due(now) or force:
             self._seq["arm"] += 1
-            self.rt.put(self.keys.arm_state(cfg.arm), self.cell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"]))
+            self.rt.put(self.keys.arm_state(cfg.arm), self.cell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"]),
+                        drop=True)
 
     def _encode_model(self) -> tuple[bytes, str]:
         """The current scene's SimModel, encoded once per scene: queries and puts reuse it."""

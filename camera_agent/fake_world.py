@@ -85,7 +85,7 @@ def serve(rt: AgentRuntime, *, world: str, rate_hz: float, speed_m_s: float, lif
         t_s = time.monotonic() - start
         seq += 1
         rt.put(state_key, SimState(header=Header.now(seq=seq, stamp_ns=int(t_s * 1e9)), world=world,
-                                   model_id=model_id, qpos=box_qpos(t_s, speed_m_s=speed_m_s, lift_m=lift_m)))
+                                   model_id=model_id, qpos=box_qpos(t_s, speed_m_s=speed_m_s, lift_m=lift_m)), drop=True)
 
 
 def main(argv: list[str] | None = None) -> int:

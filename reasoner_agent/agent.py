@@ -295,7 +295,7 @@ class ReasonerAgent:
             except (cv2.error, RuntimeError, ValueError) as exc:  # the grasp is out; a picture is not worth a crash
                 self.log.warning("reasoner: no overlay for grasp %r: %s", grasp.request_id, exc)
                 return
-            self.rt.put_bytes(self.rt.keys.viz_grasp(cam), jpeg, OVERLAY_ENCODING)
+            self.rt.put_bytes(self.rt.keys.viz_grasp(cam), jpeg, OVERLAY_ENCODING, drop=True)
 
     def _next_seq(self) -> int:
         self._seq += 1

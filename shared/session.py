@@ -205,11 +205,15 @@ class AgentRuntime:
         cc = zenoh.CongestionControl.DROP if drop else zenoh.CongestionControl.BLOCK
         return self.declare(self.session.declare_publisher(key, congestion_control=cc, express=express))
 
-    def put(self, key: str, msg: Any) -> None:
-        self.session.put(key, codec.encode(msg), encoding=codec.zenoh_encoding(msg))
+    def put(self, key: str, msg: Any, *, drop: bool = False) -> None:
+        """Put a message. Blocking congestion control by default: a grasp, a result or a
+        command must arrive (Zenoh's default, DROP, can lose a sample behind a large one);
+        ``drop=True`` for state streams, where the next sample replaces a lost one."""
+        self.put_bytes(key, codec.encode(msg), codec.zenoh_encoding(msg), drop=drop)
 
-    def put_bytes(self, key: str, data: bytes, encoding: str) -> None:
-        self.session.put(key, data, encoding=encoding)
+    def put_bytes(self, key: str, data: bytes, encoding: str, *, drop: bool = False) -> None:
+        cc = zenoh.CongestionControl.DROP if drop else zenoh.CongestionControl.BLOCK
+        self.session.put(key, data, encoding=encoding, congestion_control=cc)
 
     def wait(self, timeout_s: float | None = None) -> bool:
         """Block until stop (signal or caller); True when stopped."""
