@@ -26,10 +26,18 @@ import zenoh
 from arm_agent.cell import Cell, CellConfig
 from arm_agent.cycle import PickCycle
 from arm_agent.rate import RateTimer
+from arm_agent.trust import MotionGuard, TrustConfig
 from shared import codec
 from shared.errors import ConfigError
+from shared.malformed import MalformedCounter
 from shared.messages import ArmCommand, Grasp
 from shared.session import AgentRuntime
+from shared.signing import BadSignature
+
+# Commands and grasps waiting for the sim thread. A pick takes seconds, so a
+# longer queue only holds a flood: past it they are dropped and counted
+# (a stop still halts at once: it goes through Halt before the queue).
+MAX_QUEUED = 64
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,6 +49,7 @@ class ArmConfig:
     sim_rate_hz: float = 40.0
     arm_rate_hz: float = 60.0
     idle_arm_rate_hz: float = 10.0
+    trust: TrustConfig = field(default_factory=TrustConfig)
 
     def __post_init__(self) -> None:
         if self.grasp_timeout_s <= 0:
@@ -97,8 +106,12 @@ class ArmAgent:
         self.keys = rt.keys
         self.cell = cell or Cell(self.config.cell)
         self.halt = Halt(rt.stop)
-        self.commands: queue.Queue[tuple[ArmCommand, int]] = queue.Queue()
-        self.grasps: queue.Queue[tuple[int, Grasp]] = queue.Queue()
+        self.guard = MotionGuard(self.config.trust)
+        # (command, stop stamp, why it is refused: "" = obey it)
+        self.commands: queue.Queue[tuple[ArmCommand, int, str]] = queue.Queue(maxsize=MAX_QUEUED)
+        self.grasps: queue.Queue[tuple[int, Grasp]] = queue.Queue(maxsize=MAX_QUEUED)
+        self.refused = MalformedCounter(rt.log, what="unauthenticated or excess message")
+        self.failed: BaseException | None = None  # what ended the sim loop, if anything did
         self._model_reply = self._encode_model()
         self._thread: threading.Thread | None = None
         self._seq = {"sim": 0, "arm": 0}
@@ -115,8 +128,11 @@ class ArmAgent:
         self._put_model()
         self._thread = threading.Thread(target=self._loop, name="arm-sim", daemon=True)
         self._thread.start()
-        rt.log.info("arm %s ready in world %s: object %s, model %s", cfg.arm, cfg.world,
-                    self.cell.object_name, self.cell.model_id)
+        rt.log.info("arm %s ready in world %s: object %s, model %s; %s", cfg.arm, cfg.world,
+                    self.cell.object_name, self.cell.model_id, self.guard.describe())
+        if not (self.guard.enforce_commands and self.guard.enforce_grasps):
+            rt.log.warning("motion is not fully authenticated: anyone who can put on the bus can move this arm "
+                           "(give --command-key and --grasp-key)")
 
     def run(self) -> None:
         self.start()
@@ -133,13 +149,30 @@ class ArmAgent:
 
     # ---------------------------------------------------------------- Zenoh callbacks (quick)
 
-    def _on_command(self, _key: str, cmd: ArmCommand) -> None:
+    def _on_command(self, key: str, cmd: ArmCommand) -> None:
+        why = ""
+        try:
+            self.guard.check_command(cmd, arrived_wall_ns=time.time_ns())
+        except BadSignature as exc:
+            why = f"signature: {exc}"
+            self.refused.record(key, exc)
         if cmd.command == "stop":
             self.halt.trigger()
-        self.commands.put((cmd, self.halt.stamp()))
+        self._enqueue(self.commands, (cmd, self.halt.stamp(), why), key)
 
-    def _on_grasp(self, _key: str, grasp: Grasp) -> None:
-        self.grasps.put((time.time_ns(), grasp))
+    def _on_grasp(self, key: str, grasp: Grasp) -> None:
+        try:
+            self.guard.check_grasp(grasp)
+        except BadSignature as exc:  # never queued: a forged grasp must not even be refused as the real one's stand-in
+            self.refused.record(key, exc)
+            return
+        self._enqueue(self.grasps, (time.time_ns(), grasp), key)
+
+    def _enqueue(self, q: queue.Queue, item: tuple, key: str) -> None:
+        try:
+            q.put_nowait(item)
+        except queue.Full:
+            self.refused.record(key, RuntimeError(f"{MAX_QUEUED} already queued for the sim thread"))
 
     def _put_model(self) -> None:
         """Also put each new model (before the states that name it): queries
@@ -158,15 +191,32 @@ class ArmAgent:
             self.publish_state("idle", force=True)
             while not self.rt.stop.is_set():
                 try:
-                    cmd, stamp = self.commands.get_nowait()
+                    cmd, stamp, why = self.commands.get_nowait()
                 except queue.Empty:
                     self.idle_tick("idle")
                     self.cycle.drain_stray_grasps()
                     continue
-                self._run_command(cmd, stamp)
-        except Exception:  # noqa: BLE001 - the sim thread logs and ends the agent instead of dying silently
+                self._run_caught(cmd, stamp, why)
+        except Exception as exc:  # noqa: BLE001 - the sim thread logs and ends the agent instead of dying silently
             self.rt.log.exception("the sim loop failed; stopping the arm agent")
+            self.failed = exc
             self.rt.stop.set()
+
+    def _run_caught(self, cmd: ArmCommand, stamp: int, why: str) -> None:
+        """Run one command; whatever it raises is logged (rate limited) and answered, and the agent goes on."""
+        if why:
+            if cmd.command in ("pick", "auto"):
+                self.cycle.publish_refused(cmd.request_id, why)
+            return
+        try:
+            self._run_command(cmd, stamp)
+        except Exception as exc:  # noqa: BLE001 - one command that fails must never end the agent
+            self.rt.errors.record(f"command {cmd.command}", f"command {cmd.command} {cmd.request_id} failed")
+            self.cell.sim.hold_here()
+            if cmd.command in ("pick", "auto"):
+                self.cycle.publish_error(cmd.request_id, f"internal error ({type(exc).__name__}: {exc}); see the arm's log")
+            else:
+                self.publish_state("error", force=True)
 
     def _run_command(self, cmd: ArmCommand, stamp: int) -> None:
         halted = self.halt.token(stamp)

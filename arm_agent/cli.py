@@ -8,6 +8,7 @@ import sys
 from arm_agent.agent import ArmAgent, ArmConfig
 from arm_agent.cell import CellConfig
 from arm_agent.objects import object_names
+from arm_agent.trust import TrustConfig
 from arm_agent.world import robot_mjcf_path
 from shared.errors import ConfigError
 from shared.logs import setup_logging
@@ -38,6 +39,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
     g.add_argument("--grasp-timeout-s", type=float, default=60.0, metavar="S",
                    help="how long a pick waits for a grasp before it ends with 'timeout' (default: 60)")
+    t = parser.add_argument_group("signed motion (oracle-grasp keys make)")
+    t.add_argument("--command-key", action="append", default=[], metavar="OPERATOR.pub",
+                   help="a public key trusted to sign ArmCommands (repeatable); 'stop' is obeyed unsigned")
+    t.add_argument("--grasp-key", action="append", default=[], metavar="REASONER.pub",
+                   help="a public key trusted to sign Grasps (repeatable)")
+    t.add_argument("--unsigned", action="store_true",
+                   help="act on unsigned commands and grasps (a closed bench only: anyone on the bus can move the arm)")
+    t.add_argument("--command-max-age-s", type=float, default=300.0, metavar="S",
+                   help="a signed command older (or newer) than this by its wall clock is refused as a replay "
+                        "(default: 300; the machines' clocks must agree within it)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
     return parser
 
@@ -54,7 +65,9 @@ def config_from_args(args: argparse.Namespace) -> ArmConfig:
         raise ConfigError(f"--object {args.object!r}: expected one of {', '.join(object_names())}")
     cell = CellConfig(seed=args.seed, object_name=args.object, realtime=args.realtime, speed=args.speed,
                       robot_mjcf=args.robot_mjcf)
-    return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s)
+    trust = TrustConfig(command_keys=tuple(args.command_key), grasp_keys=tuple(args.grasp_key),
+                        allow_unsigned=args.unsigned, command_max_age_s=args.command_max_age_s)
+    return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s, trust=trust)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,10 +78,14 @@ def main(argv: list[str] | None = None) -> int:
         settings = settings_from_args(args)
         config = config_from_args(args)
         with AgentRuntime(role="arm", ident=config.arm, settings=settings) as rt:
-            ArmAgent(rt, config).run()
+            agent = ArmAgent(rt, config)
+            agent.run()
     except ConfigError as exc:
         print(f"oracle-grasp arm: {exc}", file=sys.stderr)
         return 2
+    if agent.failed is not None:  # non-zero, so that a service manager restarts the arm
+        print(f"oracle-grasp arm: stopped by an internal error: {agent.failed!r} (see the log above)", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -95,6 +95,9 @@ class PickCycle:
         self.agent.publish_state("stopped", force=True)
         return self._publish(request_id, "stopped", reason)
 
+    def publish_refused(self, request_id: str, reason: str) -> PickResult:
+        return self._publish(request_id, "refused", reason)
+
     def publish_error(self, request_id: str, reason: str) -> PickResult:
         self.agent.publish_state("error", force=True)
         return self._publish(request_id, "error", reason)

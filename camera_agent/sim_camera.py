@@ -125,7 +125,12 @@ class SimCamera:
                 if self.rt.stop.wait(ticker.remaining_s()):
                     break
                 state, latest_count = self.latest.wait_newer(count, timeout_s=0)  # the freshest after the wait
-                fresh = self._render(state)
+                try:
+                    fresh = self._render(state)
+                except Exception:  # noqa: BLE001 - one state or scene that cannot be rendered must not stop the camera
+                    self.rt.errors.record("render", f"camera {self.config.camera}: rendering state "
+                                                    f"{state.header.seq} of model {state.model_id} failed")
+                    fresh = None
                 ticker.tick()
                 if fresh is None:
                     continue  # not renderable yet (no scene): try the latest state again next tick

@@ -22,12 +22,13 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numpy as np
 import zenoh
 
-from reasoner_agent.frames import DEFAULT_RING, MAX_RING, FrameStore
+from reasoner_agent.frames import DEFAULT_RING, MAX_CAMERAS, MAX_RING, FrameStore
 from reasoner_agent.grasp_wire import failed_grasp, grasp_message
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.pipeline import predict_grasp
@@ -38,9 +39,11 @@ from reasoner_agent.prompts import Prompts, load_prompts
 from reasoner_agent.requests import Pending, RequestQueue
 from reasoner_agent.scene_hints import SceneHints
 from shared import codec
+from shared.bounded import BoundedDict
 from shared.errors import ConfigError, SchemaError
 from shared.images import decode_depth_m, decode_rgb
 from shared.messages import Grasp, GraspRequest, RgbdFrame
+from shared.signing import KeyFileError, load_signer, sign
 
 OVERLAY_ENCODING = "image/jpeg"
 # What a job makes: the Grasp, and the image and result its overlay is drawn from (None: no overlay).
@@ -53,7 +56,8 @@ class ReasonerConfig:
     ``frame_wait_s``: how long a request waits for its frame (a sooner
     deadline cuts it). ``max_pending``: requests queued at most; more are
     answered failed (when the job in progress ends). ``scene_hints``: project the simulated
-    object's annotations into each frame (the annotation oracle only)."""
+    object's annotations into each frame (the annotation oracle only).
+    ``signing_key``: sign every Grasp (an arm that enforces signed grasps executes no other)."""
 
     cameras: tuple[str, ...] = ()
     continuous: bool = False
@@ -63,6 +67,7 @@ class ReasonerConfig:
     overlay: bool = True
     overlay_quality: int = 80
     scene_hints: bool = False
+    signing_key: str | None = None  # a private key file: every Grasp is signed with it (shared.signing)
     method: MethodConfig = field(default_factory=MethodConfig)
 
     def __post_init__(self) -> None:
@@ -74,6 +79,9 @@ class ReasonerConfig:
             raise ConfigError(f"max_pending {self.max_pending}: expected 1..10000 requests")
         if not 1 <= self.overlay_quality <= 100:
             raise ConfigError(f"overlay_quality {self.overlay_quality}: expected 1..100")
+        if self.signing_key is not None and not Path(self.signing_key).is_file():
+            raise ConfigError(f"--signing-key {self.signing_key}: no such file (make one with: oracle-grasp keys make "
+                              "reasoner --out DIR)")
 
 
 class ReasonerAgent:
@@ -86,16 +94,21 @@ class ReasonerAgent:
         self.rt, self.oracle = rt, oracle
         self.config = config or ReasonerConfig()
         self.prompts = prompts or load_prompts()
+        try:
+            self.signer = load_signer(self.config.signing_key) if self.config.signing_key else None
+        except KeyFileError as exc:
+            raise ConfigError(str(exc)) from exc
         self.frames = FrameStore(ring=self.config.frame_ring)
         self.hints = SceneHints(rt) if self.config.scene_hints else None
         self.log = rt.log
+        self.errors = rt.errors
         self.served = 0
         self.stopped_early = 0  # grasps whose run stopped early (the paper reports 89 %)
         self.requests = RequestQueue(max_pending=self.config.max_pending, log=rt.log)
-        self._latest: dict[str, tuple[str, bytes]] = {}  # camera -> (key, encoded Grasp)
+        self._latest: BoundedDict[str, tuple[str, bytes]] = BoundedDict(max_keys=MAX_CAMERAS)  # camera -> (key, Grasp)
         self._latest_lock = threading.Lock()
         self._seq = 0
-        self._seen: dict[str, int] = {}
+        self._seen: BoundedDict[str, int] = BoundedDict(max_keys=MAX_CAMERAS)
         self._worker: threading.Thread | None = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -163,25 +176,32 @@ class ReasonerAgent:
 
     def _work(self) -> None:
         while not self.rt.stop.is_set():
-            self._answer_refused()
-            item, frame = self._next_job()
-            if item is None and frame is None:
-                continue
             try:
-                if item is not None:
-                    out = self._serve(item)
-                else:
-                    self._seen[frame.camera] = frame.header.seq
-                    out = self._grasp(frame, request_id="", options=None, timings={}, deadline_ns=0)
-            except Exception as exc:  # noqa: BLE001 - a bug in one job must not stop the agent, and is answered
-                self.log.exception("reasoner: job failed")
-                request_id, camera = (item.request.request_id, item.request.camera) if item else ("", frame.camera)
-                error = f"internal error in the reasoner ({type(exc).__name__}: {exc}); see its log"
-                out = (self._failed(None, request_id, error, {}, camera=camera), None, None)
-            try:
-                self._publish(*out)
-            except zenoh.ZError as exc:
-                self.log.error("reasoner: could not publish grasp %r: %s", out[0].request_id, exc)
+                self._work_once()
+            except Exception:  # noqa: BLE001 - the worker never dies: a dead worker left every later pick waiting
+                self.errors.record("worker", "reasoner: a job failed outside its answer")
+                self.rt.stop.wait(0.1)  # a failure that repeats must not spin a core
+
+    def _work_once(self) -> None:
+        self._answer_refused()
+        item, frame = self._next_job()
+        if item is None and frame is None:
+            return
+        try:
+            if item is not None:
+                out = self._serve(item)
+            else:
+                self._seen[frame.camera] = frame.header.seq
+                out = self._grasp(frame, request_id="", options=None, timings={}, deadline_ns=0)
+        except Exception as exc:  # noqa: BLE001 - a bug in one job must not stop the agent, and is answered
+            self.errors.record("job", "reasoner: job failed")
+            request_id, camera = (item.request.request_id, item.request.camera) if item else ("", frame.camera)
+            error = f"internal error in the reasoner ({type(exc).__name__}: {exc}); see its log"
+            out = (self._failed(None, request_id, error, {}, camera=camera), None, None)
+        try:
+            self._publish(*out)
+        except zenoh.ZError as exc:
+            self.log.error("reasoner: could not publish grasp %r: %s", out[0].request_id, exc)
 
     def _answer_refused(self) -> None:
         while (req := self.requests.pop_refused()) is not None:
@@ -275,6 +295,8 @@ class ReasonerAgent:
     def _publish(self, grasp: Grasp, rgb: np.ndarray | None, result: GraspResult | None) -> None:
         cam = grasp.frame.camera
         key = self.rt.keys.grasp(cam)
+        if self.signer is not None:
+            grasp = sign(grasp, self.signer)
         payload = codec.encode(grasp)
         # Counted before the put: a client that has the grasp sees it counted.
         self.served += 1

@@ -38,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds a request waits for its frame (default 10; a sooner deadline wins)")
     m.add_argument("--no-overlay", action="store_true", help="do not publish overlay JPEGs")
     m.add_argument("--ident", help="agent id in oracle/alive/reasoner/ID (default: host-pid)")
+    m.add_argument("--signing-key", metavar="REASONER.key",
+                   help="sign every Grasp with this Ed25519 key (oracle-grasp keys make reasoner --out DIR); "
+                        "an arm given the public key with --grasp-key executes only signed grasps")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v debug)")
     add_zenoh_arguments(p)
     return p
@@ -63,6 +66,7 @@ def _run(args: argparse.Namespace) -> int:
     cameras = tuple(c.strip() for c in (args.cameras or "").split(",") if c.strip())
     config = ReasonerConfig(cameras=cameras, continuous=args.continuous, frame_wait_s=args.frame_wait,
                             overlay=not args.no_overlay, scene_hints=args.oracle == "annotation",
+                            signing_key=args.signing_key,
                             method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight))
     prompts = load_prompts(args.prompts)
     settings = settings_from_args(args)

@@ -2,8 +2,9 @@
 
 Frames arrive on a Zenoh thread faster than ORACLE-Grasp (seconds per grasp)
 consumes them. The store never queues: each camera keeps its ``ring`` most
-recent frames and drops the oldest, so memory is bounded by cameras × ring ×
-frame size whatever the stream rate. The ring (not just the latest frame)
+recent frames and drops the oldest, and at most ``max_cameras`` cameras are
+held (the one heard from longest ago goes), so memory is bounded by
+cameras × ring × frame size whatever the stream rate or the names sent. The ring (not just the latest frame)
 lets a request take "the first frame with stamp >= not_before", the frame
 taken right after the arm settled, even when newer ones came in since.
 Frames stay encoded here; images are decoded on the worker thread.
@@ -15,10 +16,12 @@ import threading
 from collections import deque
 from dataclasses import dataclass
 
+from shared.bounded import BoundedDict
 from shared.messages import RgbdFrame
 
 DEFAULT_RING = 4
 MAX_RING = 64
+MAX_CAMERAS = 16
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -31,11 +34,11 @@ class StoreStats:
 class FrameStore:
     """Thread-safe; ``put`` is quick (a deque append under a lock)."""
 
-    def __init__(self, *, ring: int = DEFAULT_RING) -> None:
+    def __init__(self, *, ring: int = DEFAULT_RING, max_cameras: int = MAX_CAMERAS) -> None:
         if not 1 <= ring <= MAX_RING:
             raise ValueError(f"ring {ring}: expected 1..{MAX_RING} frames per camera")
         self._ring = ring
-        self._frames: dict[str, deque[RgbdFrame]] = {}
+        self._frames: BoundedDict[str, deque[RgbdFrame]] = BoundedDict(max_keys=max_cameras)
         self._cond = threading.Condition()
         self._received = 0
 
@@ -43,7 +46,8 @@ class FrameStore:
         with self._cond:
             ring = self._frames.get(frame.camera)
             if ring is None:
-                ring = self._frames[frame.camera] = deque(maxlen=self._ring)
+                ring = deque(maxlen=self._ring)
+            self._frames[frame.camera] = ring  # (re)set: the camera heard from last is kept longest
             ring.append(frame)
             self._received += 1
             self._cond.notify_all()

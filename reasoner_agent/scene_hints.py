@@ -19,11 +19,13 @@ from reasoner_agent.grasp_wire import frame_ref
 from reasoner_agent.oracles.base import SceneHint
 from shared import codec
 from shared.annotations import AnnotationError, project_annotations
+from shared.bounded import BoundedDict
 from shared.errors import SchemaError
 from shared.messages import RgbdFrame, SimModel, SimState
 
 STATE_RING = 64  # at 100 Hz state, 0.64 s of history
 MODEL_CACHE = 4
+MAX_WORLDS = 8  # worlds whose states are held (names come off the wire: bounded)
 
 
 class SceneHints:
@@ -34,7 +36,7 @@ class SceneHints:
         self.fetch_timeout_s = fetch_timeout_s
         self.state_wait_s = state_wait_s  # a frame may come before the first state of its world
         self.log = logging.getLogger("oracle.reasoner.hints")
-        self._states: dict[str, deque[SimState]] = {}
+        self._states: BoundedDict[str, deque[SimState]] = BoundedDict(max_keys=MAX_WORLDS)
         self._models: dict[str, SimModel] = {}  # model_id -> model
         self._lock = threading.Condition()
 
@@ -43,7 +45,8 @@ class SceneHints:
 
     def _on_state(self, _key: str, state: SimState) -> None:
         with self._lock:
-            ring = self._states.setdefault(state.world, deque(maxlen=STATE_RING))
+            ring = self._states.get(state.world) or deque(maxlen=STATE_RING)
+            self._states[state.world] = ring
             ring.append(state)
             self._lock.notify_all()
 

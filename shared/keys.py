@@ -10,14 +10,22 @@ from dataclasses import dataclass
 DEFAULT_PREFIX = "oracle"
 _FORBIDDEN = set("*$?#/ ")
 _FORBIDDEN_IN_PREFIX = _FORBIDDEN - {"/"}  # a prefix may span segments: "lab/cell1"
+# Names travel in keys and are held as dictionary keys by every agent: a bound keeps both small.
+MAX_NAME_LEN = 64
+NAME_RULE = f"a name of 1..{MAX_NAME_LEN} characters without '/', '*', '$', '?', '#' or spaces"
+
+
+def is_name(name: object) -> bool:
+    """True when ``name`` can be one key segment (a camera, arm, world or role name)."""
+    return isinstance(name, str) and 0 < len(name) <= MAX_NAME_LEN and not _FORBIDDEN & set(name)
 
 
 def _segment(name: str, what: str) -> str:
     """``name`` as one key segment: ``"*"`` (any) as it is, else a validated name."""
     if name == "*":
         return name
-    if not name or _FORBIDDEN & set(name):
-        raise ValueError(f"invalid {what} name {name!r}: use a non-empty name without '/', '*', '$', '?', '#' or spaces")
+    if not is_name(name):
+        raise ValueError(f"invalid {what} name {name!r}: use {NAME_RULE}")
     return name
 
 

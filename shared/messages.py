@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shared.codec import message
+from shared.keys import NAME_RULE, is_name
 
 Vec3 = tuple[float, float, float]
 
@@ -27,6 +28,9 @@ RAW_IMAGE_BYTES_PER_PIXEL = {"rgb8": 3, "bgr8": 3, "mono8": 1, "depth_f32_m": 4,
 COMPRESSED_IMAGE_ENCODINGS = ("jpeg", "png", "png_depth_u16_mm")
 IMAGE_ENCODINGS = tuple(RAW_IMAGE_BYTES_PER_PIXEL) + COMPRESSED_IMAGE_ENCODINGS
 MAX_IMAGE_SIDE = 8192
+MAX_ID_LEN = 128  # request ids and model ids: held as keys by the agents, so bounded
+MAX_COUNT = 1000  # auto: picks in a row
+ED25519_SIGNATURE_BYTES = 64
 
 ARM_MODES = ("idle", "moving", "picking", "stopped", "error")
 ARM_COMMANDS = ("home", "reset", "pick", "auto", "stop")
@@ -38,6 +42,29 @@ def _require(ok: bool, field_name: str, expected: str) -> None:
     # Raised as ValueError("field: expected"); the codec turns it into a SchemaError.
     if not ok:
         raise ValueError(f"{field_name}: {expected}")
+
+
+def _require_name(name: str, field_name: str, *, optional: bool = False) -> None:
+    # Names become key segments and dictionary keys: "" once made the arm exit and killed the reasoner's worker.
+    _require((optional and name == "") or is_name(name), field_name, NAME_RULE + (' (or "")' if optional else ""))
+
+
+def _require_id(value: str, field_name: str, *, optional: bool = True) -> None:
+    ok = len(value) <= MAX_ID_LEN and (optional or bool(value))
+    _require(ok, field_name, f"{'an' if optional else 'a non-empty'} id of at most {MAX_ID_LEN} characters")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Signature:
+    """An Ed25519 signature of a message that moves the arm, by the key named
+    ``key_id`` (see :mod:`shared.signing`)."""
+
+    key_id: str
+    ed25519: bytes
+
+    def __post_init__(self) -> None:
+        _require(0 < len(self.key_id) <= MAX_ID_LEN, "key_id", f"a key id of 1..{MAX_ID_LEN} characters")
+        _require(len(self.ed25519) == ED25519_SIGNATURE_BYTES, "ed25519", f"{ED25519_SIGNATURE_BYTES} bytes")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -147,6 +174,8 @@ class RgbdFrame:
     world: str = ""
 
     def __post_init__(self) -> None:
+        _require_name(self.camera, "camera")
+        _require_name(self.world, "world", optional=True)
         if self.depth is not None:
             same = (self.depth.width, self.depth.height) == (self.rgb.width, self.rgb.height)
             _require(same, "depth", f"the RGB size {self.rgb.width}x{self.rgb.height}")
@@ -166,7 +195,8 @@ class GraspRequest:
     options: GraspOptions | None = None
 
     def __post_init__(self) -> None:
-        _require(bool(self.request_id), "request_id", "a non-empty id")
+        _require_id(self.request_id, "request_id", optional=False)
+        _require_name(self.camera, "camera")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -194,6 +224,9 @@ class FrameRef:
     width: int
     height: int
 
+    def __post_init__(self) -> None:
+        _require_name(self.camera, "camera")
+
 
 @message
 @dataclass(frozen=True, kw_only=True)
@@ -220,9 +253,14 @@ class Grasp:
     timings_s: dict[str, float] = field(default_factory=dict)
     oracle: str = ""
     model: str = ""
+    signature: Signature | None = None  # by the reasoner's key (shared.signing); the arm may require it
 
     def __post_init__(self) -> None:
         _require(self.status in GRASP_STATUSES, "status", f"one of {list(GRASP_STATUSES)}")
+        _require_id(self.request_id, "request_id")
+        # The contract's range is [−π/2, π/2); +π/2 is the same axis, so it is let in.
+        _require(abs(self.angle_rad) <= math.pi / 2, "angle_rad", "an angle in [-π/2, π/2] rad")
+        _require(self.depth_m >= 0.0, "depth_m", "a depth ≥ 0 m (0 = none)")
 
 
 @message
@@ -241,6 +279,7 @@ class ArmState:
 
     def __post_init__(self) -> None:
         _require(self.mode in ARM_MODES, "mode", f"one of {list(ARM_MODES)}")
+        _require_name(self.arm, "arm")
 
 
 @message
@@ -262,6 +301,7 @@ class Trajectory:
     gripper_width_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
+        _require_name(self.arm, "arm")
         _require(self.q.ndim == 2 and self.q.shape[0] == self.t_s.shape[0], "q", "shape (len(t_s), dof)")
 
 
@@ -284,6 +324,7 @@ class PickResult:
 
     def __post_init__(self) -> None:
         _require(self.status in PICK_STATUSES, "status", f"one of {list(PICK_STATUSES)}")
+        _require_name(self.arm, "arm")
 
 
 @message
@@ -300,9 +341,13 @@ class ArmCommand:
     seed: int = -1  # reset/auto: scene seed; -1 = next
     count: int = 1  # auto: picks in a row
     options: GraspOptions | None = None
+    signature: Signature | None = None  # by the operator's key (shared.signing); the arm may require it
 
     def __post_init__(self) -> None:
         _require(self.command in ARM_COMMANDS, "command", f"one of {list(ARM_COMMANDS)}")
+        _require_id(self.request_id, "request_id")
+        _require_name(self.camera, "camera")
+        _require(1 <= self.count <= MAX_COUNT, "count", f"1..{MAX_COUNT} picks")
 
 
 @message
@@ -316,6 +361,13 @@ class SimState:
     model_id: str  # changes with every new scene; a renderer refetches the model
     qpos: np.ndarray
     qvel: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        _require_name(self.world, "world")
+        _require_id(self.model_id, "model_id", optional=False)
+        for name in ("qpos", "qvel"):
+            arr = getattr(self, name)
+            _require(arr is None or (arr.ndim == 1 and bool(np.isfinite(arr).all())), name, "a 1-D array of finite numbers")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -347,6 +399,10 @@ class SimModel:
     object_body: str = ""
     annotations: list[GraspAnnotation] = field(default_factory=list)
     library: list[str] = field(default_factory=list)  # every object a reset can name
+
+    def __post_init__(self) -> None:
+        _require_name(self.world, "world")
+        _require_id(self.model_id, "model_id", optional=False)
 
 
 def replace(msg, **changes):

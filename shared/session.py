@@ -26,7 +26,7 @@ import zenoh
 from shared import codec
 from shared.errors import ConfigError
 from shared.keys import DEFAULT_PREFIX, Keys
-from shared.malformed import MalformedCounter
+from shared.malformed import ErrorLog, MalformedCounter
 
 M = TypeVar("M")
 MODES = ("peer", "client", "router")
@@ -149,6 +149,7 @@ class AgentRuntime:
         self.log = logging.getLogger(f"oracle.{role}")
         self.stop = threading.Event()
         self.malformed = MalformedCounter(self.log)
+        self.errors = ErrorLog(self.log)
         self._given_session = session
         self._handle_signals = handle_signals
         self._declared: list[Any] = []

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import types
 import typing
 from collections.abc import Callable
@@ -113,9 +114,14 @@ def _int(raw: Any, schema: str, path: str) -> int:
 
 
 def _float(raw: Any, schema: str, path: str) -> float:
+    # NaN and ±inf are no measurement: they slip through every comparison (a NaN angle passed
+    # the workspace check and stopped the IK), so the wire refuses them for every float field.
     if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-        raise SchemaError(schema, path, "a number", _got(raw))
-    return float(raw)
+        raise SchemaError(schema, path, "a finite number", _got(raw))
+    value = float(raw) if isinstance(raw, float) or abs(raw) < 2**63 else math.inf
+    if not math.isfinite(value):
+        raise SchemaError(schema, path, "a finite number", _got(raw))
+    return value
 
 
 def _str(raw: Any, schema: str, path: str) -> str:
@@ -132,13 +138,21 @@ _SCALARS: dict[Any, Converter] = {bool: _bool, int: _int, float: _float, str: _s
 _PASS_THROUGH = frozenset(_SCALARS)
 
 
+def _exact(seq: Any, hint: Any) -> bool:
+    """True when every value of ``seq`` is exactly of type ``hint`` and passes as it is (floats finite)."""
+    if hint is float:
+        # A comparison is False for NaN, and ±inf fail it: one pass, no call per element.
+        return all(v.__class__ is float and -math.inf < v < math.inf for v in seq)
+    return all(v.__class__ is hint for v in seq)
+
+
 def _sequence(item_hint: Any, kind: type) -> Converter:
     item = _converter(item_hint)
     exact = item_hint if item_hint in _PASS_THROUGH else None
 
     def convert(raw: Any, schema: str, path: str) -> Any:
         seq = _check(raw, (list, tuple), schema, path, "an array")
-        if exact is not None and all(v.__class__ is exact for v in seq):
+        if exact is not None and _exact(seq, exact):
             return kind(seq)
         return kind(item(v, schema, f"{path}[{i}]") for i, v in enumerate(seq))
 
@@ -154,7 +168,7 @@ def _fixed_tuple(item_hints: tuple) -> Converter:
         seq = _check(raw, (list, tuple), schema, path, "an array")
         if len(seq) != len(items):
             raise SchemaError(schema, path, f"{len(items)} values", f"{len(seq)}")
-        if exact is not None and all(v.__class__ is exact for v in seq):
+        if exact is not None and _exact(seq, exact):
             return tuple(seq)
         return tuple(item(v, schema, f"{path}[{i}]") for i, (item, v) in enumerate(zip(items, seq)))
 

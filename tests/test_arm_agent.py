@@ -231,7 +231,7 @@ REFUSALS = {
     "request": lambda r, q: r.grasp_for(q, request_id="someone-else"),
     "stale": _stale,
     "status": lambda r, q: replace(r.grasp_for(q), status="failed", error="oracle unreachable"),
-    "depth": lambda r, q: replace(r.grasp_for(q), depth_m=float("nan")),
+    "depth": lambda r, q: replace(r.grasp_for(q), depth_m=0.0),  # NaN never gets this far: a schema error
     "workspace": lambda r, q: r.grasp_for(q, offset_world=np.array([0.0, 0.45, 0.0])),
     "under the table": _under_table,
 }
@@ -384,7 +384,7 @@ def test_cli_process_serves_the_cell_and_stops_on_sigterm(zenoh_router, client_s
     robot = write_mesh_panda(tmp_path)  # --robot-mjcf: a mesh model in place of the bundled one
     proc = subprocess.Popen(
         [sys.executable, "-m", "arm_agent", "--mode", "client", "--connect", zenoh_router.endpoint,
-         "--realtime", "0", "--object", "kettle", "--seed", "4", "--robot-mjcf", str(robot)],
+         "--realtime", "0", "--object", "kettle", "--seed", "4", "--robot-mjcf", str(robot), "--unsigned"],
         cwd=REPO, env=agent_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -412,12 +412,19 @@ def test_cli_rejects_an_unknown_object() -> None:
 def test_cli_runs_in_real_time_by_default_and_as_fast_as_possible_with_realtime_0(tmp_path) -> None:
     from arm_agent.cli import build_parser, config_from_args
 
-    default = config_from_args(build_parser().parse_args([]))
+    default = config_from_args(build_parser().parse_args(["--unsigned"]))
     assert default.cell.realtime == 1.0 and default.cell.robot_mjcf is None
     robot = write_mesh_panda(tmp_path)
     fast = config_from_args(build_parser().parse_args(
-        ["--realtime", "0", "--speed", "0.3", "--object", "mug", "--robot-mjcf", str(robot)]))
+        ["--realtime", "0", "--speed", "0.3", "--object", "mug", "--robot-mjcf", str(robot), "--unsigned"]))
     assert (fast.cell.realtime, fast.cell.speed, fast.cell.object_name) == (0.0, 0.3, "mug")
     assert fast.cell.robot_mjcf == str(robot)
     with pytest.raises(SystemExit):  # argparse names the missing file and what the model needs
         build_parser().parse_args(["--robot-mjcf", str(tmp_path / "none.xml")])
+
+
+def test_cli_asks_for_keys_or_unsigned(capsys) -> None:
+    from arm_agent.cli import main
+
+    assert main([]) == 2
+    assert "--command-key" in capsys.readouterr().err

@@ -213,7 +213,7 @@ def test_frames_show_the_object_the_arm_agent_lifts(zenoh_router, client_session
     frames, requests, results = inboxes
     alive = Inbox(client_session, keys.alive("camera", "overhead"), liveliness=True)
     procs = [_spawn(["arm_agent", "--world", ARM_WORLD, "--object", "cardboard box", "--seed", "3",
-                     "--grasp-timeout-s", "30"], zenoh_router.endpoint),
+                     "--grasp-timeout-s", "30", "--unsigned"], zenoh_router.endpoint),
              _spawn(["camera_agent", "--world", ARM_WORLD, "--camera", "overhead", "--rate", "10",
                      "--size", "320x240"], zenoh_router.endpoint)]
     cell, seen, result = None, [], None

@@ -67,19 +67,19 @@ def test_numbers_of_either_kind_become_floats():
 
 
 @pytest.mark.parametrize("cls, msg, path, value, field, expected", [
-    (RgbdFrame, rgbd_frame(), "T_world_camera.p", [0.0, True, 1.0], "T_world_camera.p[1]", "a number"),
-    (RgbdFrame, rgbd_frame(), "T_world_camera.p", [0.0, "x", 1.0], "T_world_camera.p[1]", "a number"),
+    (RgbdFrame, rgbd_frame(), "T_world_camera.p", [0.0, True, 1.0], "T_world_camera.p[1]", "a finite number"),
+    (RgbdFrame, rgbd_frame(), "T_world_camera.p", [0.0, "x", 1.0], "T_world_camera.p[1]", "a finite number"),
     (RgbdFrame, rgbd_frame(), "T_world_camera.p", [0.0, 1.0], "T_world_camera.p", "3 values"),
     (RgbdFrame, rgbd_frame(), "header.seq", True, "header.seq", "an int"),
     (RgbdFrame, rgbd_frame(), "header.seq", 1.5, "header.seq", "an int"),
-    (ArmState, ARM, "q", [0.0] * 6 + [None], "q[6]", "a number"),
+    (ArmState, ARM, "q", [0.0] * 6 + [None], "q[6]", "a finite number"),
     (ArmState, ARM, "q", "0000000", "q", "an array"),
     (SimModel, SimModel(header=Header(), world="w", model_id="m", mjcf="x"), "cameras", ["a", 3],
      "cameras[1]", "a string"),
     (SimModel, SimModel(header=Header(), world="w", model_id="m", mjcf="x"), "assets", {"a": "text"},
      "assets.a", "bytes"),
     (PickResult, PickResult(header=Header(), arm="a", status="failed"), "timings_s", {"plan": "fast"},
-     "timings_s.plan", "a number"),
+     "timings_s.plan", "a finite number"),
 ])
 def test_every_element_is_checked(cls, msg, path, value, field, expected):
     body = _body(msg)

@@ -18,7 +18,7 @@ STOP_WITHIN_S = 2.0
 # Real agents, each with its callback subscribers, queryables and tokens declared.
 AGENTS = {
     "reasoner": (["reasoner", "--oracle", "geometric"], "reasoner"),
-    "arm": (["arm", "--realtime", "0"], "arm"),
+    "arm": (["arm", "--realtime", "0", "--unsigned"], "arm"),
     "camera": (["camera", "--source", "mujoco", "--world", "cell", "--camera", "overhead"], "camera"),
     "record": (["record", "-o", "{tmp}/run{run}.mcap"], "recorder"),
     "router": (["router", "--listen", "{free}"], "router"),

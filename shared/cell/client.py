@@ -19,6 +19,7 @@ from shared.messages import (
     ArmCommand, ArmState, Grasp, GraspOptions, GraspRequest, Header, PickResult, SimModel, SimState,
 )
 from shared.session import AgentRuntime
+from shared.signing import Signer, sign
 
 
 class StepTimeout(OracleGraspError):
@@ -75,11 +76,14 @@ class _Mailbox:
 
 
 class CellClient:
-    """Commands the arm, asks the reasoner, and waits for their answers."""
+    """Commands the arm, asks the reasoner, and waits for their answers. ``signer``
+    (the operator's key) signs every command; an arm that enforces signed
+    commands obeys no other."""
 
     def __init__(self, rt: AgentRuntime, *, arm: str = "panda", world: str = "cell", camera: str = "overhead",
-                 watchdog: Callable[[], None] = lambda: None) -> None:
+                 watchdog: Callable[[], None] = lambda: None, signer: Signer | None = None) -> None:
         self.rt, self.arm, self.world, self.camera = rt, arm, world, camera
+        self.signer = signer
         self.results, self.grasps, self.states, self.arm_states = (_Mailbox(watchdog) for _ in range(4))
         k = rt.keys
         rt.subscribe(k.arm_result(arm), PickResult, self.results.put)
@@ -97,7 +101,8 @@ class CellClient:
         return self._viz
 
     def command(self, command: str, **fields: Any) -> None:
-        self.rt.put(self.rt.keys.arm_command(self.arm), ArmCommand(header=Header.now(), command=command, **fields))
+        cmd = ArmCommand(header=Header.now(), command=command, **fields)
+        self.rt.put(self.rt.keys.arm_command(self.arm), sign(cmd, self.signer) if self.signer else cmd)
 
     def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
         for reply in self.rt.session.get(self.rt.keys.sim_model(self.world), timeout=timeout_s):

@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
                 AgentRuntime(role="demo", settings=cell.settings, handle_signals=False) as rt:
-            client = CellClient(rt, watchdog=cell.check)
+            client = CellClient(rt, watchdog=cell.check, signer=cell.signer)
             client.latest_state(timeout_s=60)
             say(f"cell up in {time.monotonic() - start:.1f} s (router {cell.endpoint}); {args.picks} picks")
             for i in range(1, args.picks + 1):

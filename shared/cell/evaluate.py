@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
                 AgentRuntime(role="eval", settings=cell.settings, handle_signals=False) as rt:
-            client = CellClient(rt, watchdog=cell.check)
+            client = CellClient(rt, watchdog=cell.check, signer=cell.signer)
             client.latest_state(timeout_s=60)
             library = client.sim_model().library
             objects = _objects(args.objects, library)

@@ -3,16 +3,23 @@
 Each agent runs as ``python -m shared.cli <agent> ...`` in its own process
 group (so Ctrl-C reaches only the orchestrator, which then stops the agents
 in order, the recorder last), with its log in ``logs/<name>.log``.
+
+Motion is signed here as on a deployed cell: the cell makes an operator and a
+reasoner key for this run only (in a private temporary folder, removed when
+the cell stops), the arm trusts just those, the reasoner signs with its own,
+and :attr:`Cell.signer` signs the orchestrator's commands.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -23,6 +30,7 @@ import zenoh
 from shared.errors import OracleGraspError
 from shared.keys import Keys
 from shared.session import ZenohSettings, open_session
+from shared.signing import Signer, load_signer, make_key_pair
 
 log = logging.getLogger("oracle.cell")
 STOP_TIMEOUT_S = 5.0
@@ -74,6 +82,8 @@ class Cell:
     start_timeout_s: float = 60.0
     endpoint: str = field(default_factory=lambda: f"tcp/127.0.0.1:{free_port()}")
     _running: list[_Running] = field(default_factory=list)
+    signer: Signer | None = None  # the operator's key of this run, set on enter
+    _keys_dir: Path | None = None
 
     @property
     def settings(self) -> ZenohSettings:
@@ -82,6 +92,7 @@ class Cell:
     def __enter__(self) -> "Cell":
         self.log_dir.mkdir(parents=True, exist_ok=True)
         try:
+            self._make_keys()
             self._spawn(AgentSpec(name="router", argv=["router", "--listen", self.endpoint, "--prefix", self.prefix],
                                   role="router", stop_order=100))
             self._wait_alive(self._running[:1])
@@ -115,13 +126,33 @@ class Cell:
                     run.proc.kill()
                     run.proc.wait()
         self._running.clear()
+        if self._keys_dir is not None:
+            shutil.rmtree(self._keys_dir, ignore_errors=True)
+            self._keys_dir = None
 
     # ------------------------------------------------------------------ internals
+
+    def _make_keys(self) -> None:
+        self._keys_dir = Path(tempfile.mkdtemp(prefix="oracle-grasp-keys-"))  # 0700, this user only
+        for name in ("operator", "reasoner"):
+            make_key_pair(name, self._keys_dir)
+        self.signer = load_signer(self._keys_dir / "operator.key")
+
+    def _key_flags(self, role: str) -> list[str]:
+        if self._keys_dir is None:
+            return []
+        if role == "arm":
+            return ["--command-key", str(self._keys_dir / "operator.pub"),
+                    "--grasp-key", str(self._keys_dir / "reasoner.pub")]
+        if role == "reasoner":
+            return ["--signing-key", str(self._keys_dir / "reasoner.key")]
+        return []
 
     def _spawn(self, spec: AgentSpec) -> None:
         argv = list(spec.argv)
         if spec.name != "router":
-            argv[1:1] = ["--mode", "client", "--connect", self.endpoint, "--prefix", self.prefix]
+            argv[1:1] = ["--mode", "client", "--connect", self.endpoint, "--prefix", self.prefix,
+                         *self._key_flags(spec.role)]
         log_path = self.log_dir / f"{spec.name}.log"
         env = dict(os.environ)
         env.setdefault("MUJOCO_GL", "egl")

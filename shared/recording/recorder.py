@@ -1,10 +1,13 @@
 """The recorder: every sample on the subscribed keys, in arrival order, into a
 :class:`~shared.recording.writer.RecordingWriter`.
 
-The Zenoh callback only copies the sample into a FIFO and returns: the queue
-is unbounded on purpose (a slow disk must cost memory, never samples) and
-monitored (depth and bytes logged past thresholds, peaks in the stats). One
-writer thread peeks each message's publish time, writes and flushes about
+The Zenoh callback only copies the sample into a FIFO and returns: a slow
+disk costs memory before it costs samples, but only up to ``max_queue_bytes``
+(a flood once took the recorder past 1 GB); beyond it samples are dropped,
+counted and logged. The queue is monitored (depth and bytes logged past
+thresholds, peaks in the stats), and so is the number of keys (each one a
+channel in the file: a flood of new names cannot grow it past ``max_keys``).
+One writer thread peeks each message's publish time, writes and flushes about
 every second.
 """
 
@@ -39,6 +42,8 @@ class RecorderConfig:
     exclude: tuple[str, ...] = ()
     status_interval_s: float = 10.0
     queue_warn_bytes: int = 256 * 1024 * 1024
+    max_queue_bytes: int = 1024 * 1024 * 1024
+    max_keys: int = 4096
 
     def __post_init__(self) -> None:
         if not self.keys:
@@ -47,6 +52,9 @@ class RecorderConfig:
         parse_key_expressions(self.exclude, what="exclude")
         if self.status_interval_s <= 0 or self.queue_warn_bytes <= 0:
             raise ConfigError("status interval and queue warning size: expected > 0")
+        if self.max_queue_bytes < self.queue_warn_bytes or self.max_keys < 1:
+            raise ConfigError(f"max_queue_bytes {self.max_queue_bytes}: expected ≥ queue_warn_bytes "
+                              f"({self.queue_warn_bytes}); max_keys {self.max_keys}: expected ≥ 1")
 
 
 @dataclass(kw_only=True)
@@ -58,6 +66,8 @@ class RecorderStats:
     peak_queue_messages: int = 0
     peak_queue_bytes: int = 0
     publish_time_from_receive: int = 0  # messages without a readable header.wall_ns
+    dropped_queue_full: int = 0  # samples dropped because max_queue_bytes were queued
+    dropped_new_key: int = 0  # samples dropped because max_keys keys were already recorded
 
 
 def publish_time_ns(payload: bytes) -> int | None:
@@ -123,6 +133,9 @@ class Recorder:
             key = str(sample.key_expr)
             owner = self._owner.get(key)
             if owner is None:
+                if len(self._owner) >= self.config.max_keys:
+                    self._drop("new_key", key)
+                    return
                 # Overlapping subscriptions deliver a sample once each: the first one records it.
                 owner = self._owner[key] = next(i for i, e in enumerate(self._exprs) if e.intersects(key))
             if owner != index:
@@ -131,6 +144,9 @@ class Recorder:
                 with self._lock:
                     self.stats.excluded += 1
                 return
+            if self.stats.queued_bytes + len(sample.payload) > self.config.max_queue_bytes:
+                self._drop("queue_full", key)
+                return
             payload = sample.payload.to_bytes()
             self._queue.put((key, str(sample.encoding), payload, time.time_ns()))
             with self._lock:
@@ -138,6 +154,16 @@ class Recorder:
                 self.stats.queued_bytes += len(payload)
                 self._watch_backlog()
         return on_sample
+
+    def _drop(self, why: str, key: str) -> None:
+        with self._lock:
+            self.stats.received += 1
+            count = getattr(self.stats, f"dropped_{why}") + 1
+            setattr(self.stats, f"dropped_{why}", count)
+        if count & (count - 1) == 0:  # the 1st, 2nd, 4th, 8th, ...: a flood logs a few lines, not one per sample
+            what = (f"{self.config.max_queue_bytes / 1e6:.0f} MB queued (the disk is too slow)" if why == "queue_full"
+                    else f"{self.config.max_keys} keys recorded already (--max-keys)")
+            log.warning("recorder: dropped a sample on %s: %s; %d dropped so far", key, what, count)
 
     def _watch_backlog(self) -> None:
         stats = self.stats

@@ -1,0 +1,87 @@
+"""Which commands and grasps the arm acts on: signed motion (:mod:`shared.signing`).
+
+A kind of message (commands, grasps) is *enforced* when keys are given for
+it, or when unsigned motion is not allowed: then only a message signed by one
+of its trusted keys is acted on. ``stop`` is always obeyed, signed or not:
+halting is never unsafe, and an operator must be able to stop the arm with
+any tool.
+
+A signed command is also refused when it is older than ``command_max_age_s``
+by its header's wall clock (against this machine's) or when the same
+signature was seen before: a recorded command replayed later does not move
+the arm again. A grasp needs no such check: the arm executes only the answer
+to the request it is waiting for, whose id is new each time.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+from shared.bounded import BoundedDict
+from shared.errors import ConfigError
+from shared.messages import ArmCommand, Grasp
+from shared.signing import BadSignature, KeyFileError, TrustedKeys
+
+SEEN_SIGNATURES = 4096  # command signatures remembered against replays (within their max age)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrustConfig:
+    """``command_keys``/``grasp_keys``: public key files (PEM) trusted to sign
+    ArmCommands / Grasps. ``allow_unsigned``: act on unsigned messages of a
+    kind that has no keys (the library default; ``oracle-grasp arm`` asks for
+    keys or ``--unsigned``)."""
+
+    command_keys: tuple[str, ...] = ()
+    grasp_keys: tuple[str, ...] = ()
+    allow_unsigned: bool = True
+    command_max_age_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        if not self.allow_unsigned and not (self.command_keys and self.grasp_keys):
+            raise ConfigError("the arm moves only on signed commands and grasps: pass --command-key OPERATOR.pub and "
+                              "--grasp-key REASONER.pub (make them with: oracle-grasp keys make operator reasoner "
+                              "--out DIR), or --unsigned on a closed bench")
+        if self.command_max_age_s <= 0:
+            raise ConfigError(f"--command-max-age-s {self.command_max_age_s}: expected > 0 seconds")
+
+
+class MotionGuard:
+    """Verifies commands and grasps for the arm; thread-safe (called from Zenoh callbacks)."""
+
+    def __init__(self, config: TrustConfig) -> None:
+        self.config = config
+        try:
+            self.command_keys = TrustedKeys.from_files(config.command_keys)
+            self.grasp_keys = TrustedKeys.from_files(config.grasp_keys)
+        except KeyFileError as exc:
+            raise ConfigError(str(exc)) from exc
+        self.enforce_commands = bool(config.command_keys) or not config.allow_unsigned
+        self.enforce_grasps = bool(config.grasp_keys) or not config.allow_unsigned
+        self._seen: BoundedDict[bytes, int] = BoundedDict(max_keys=SEEN_SIGNATURES)
+        self._lock = threading.Lock()
+
+    def describe(self) -> str:
+        def one(enforced: bool, keys: TrustedKeys) -> str:
+            return f"signed by {', '.join(keys.ids())}" if enforced else "unsigned accepted"
+        return f"commands {one(self.enforce_commands, self.command_keys)}; grasps {one(self.enforce_grasps, self.grasp_keys)}"
+
+    def check_command(self, cmd: ArmCommand, *, arrived_wall_ns: int) -> None:
+        """Raise BadSignature unless ``cmd`` may be obeyed."""
+        if cmd.command == "stop" or not self.enforce_commands:
+            return
+        self.command_keys.verify(cmd)
+        age_s = (arrived_wall_ns - cmd.header.wall_ns) / 1e9
+        if abs(age_s) > self.config.command_max_age_s:
+            raise BadSignature(f"a signed command made {age_s:.0f} s from now (at most ±{self.config.command_max_age_s:g} s "
+                               "is accepted: a replay, or clocks out of step)")
+        with self._lock:
+            if cmd.signature.ed25519 in self._seen:
+                raise BadSignature("this signed command was received before (a replay)")
+            self._seen[cmd.signature.ed25519] = arrived_wall_ns
+
+    def check_grasp(self, grasp: Grasp) -> None:
+        """Raise BadSignature unless ``grasp`` may be executed."""
+        if self.enforce_grasps:
+            self.grasp_keys.verify(grasp)
