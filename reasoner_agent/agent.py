@@ -252,6 +252,8 @@ class ReasonerAgent:
         try:
             result = predict_grasp(rgb, oracle=self.oracle, depth=depth, intrinsics=frame.intrinsics,
                                    options=options, config=self.config.method, prompts=self.prompts, hint=hint)
+        except ConfigError as exc:
+            return self._failed(frame, request_id, f"the request's method options do not fit: {exc}", timings), rgb, None
         except OracleError as exc:
             why = f"oracle {self.oracle.name} ({self.oracle.model}) could not answer: {exc}"
             if no_hint:

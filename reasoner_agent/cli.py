@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from reasoner_agent.oracle_flags import KEY_HELP, add_oracle_arguments, add_schedule_arguments, oracle_options
+from reasoner_agent.oracle_flags import (
+    KEY_HELP, add_method_argument, add_oracle_arguments, add_schedule_arguments, oracle_options,
+)
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
@@ -17,6 +19,7 @@ examples:
   oracle-grasp reasoner --oracle openai --base-url http://gpu:8000/v1 --model meta-llama/Llama-3.2-11B-Vision-Instruct
   oracle-grasp reasoner --oracle ollama --base-url http://127.0.0.1:11434 --model llama3.2-vision
   oracle-grasp reasoner --oracle annotation --cameras overhead --continuous
+  oracle-grasp reasoner --method refined                  # requests that name no method get the refined one
   python -m reasoner_agent.oracles.fake_server --port 8000 --delay 0.93 &   # an LMM stand-in
   oracle-grasp reasoner --oracle openai --base-url http://127.0.0.1:8000/v1 --model fake-vision
 
@@ -30,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_oracle_arguments(p)
     m = p.add_argument_group("method and serving")
+    add_method_argument(m, without=False)
     add_schedule_arguments(m)
     m.add_argument("--cameras", metavar="A,B", help="serve only these cameras (default: every camera)")
     m.add_argument("--continuous", action="store_true",
@@ -63,7 +67,8 @@ def _run(args: argparse.Namespace) -> int:
     cameras = tuple(c.strip() for c in (args.cameras or "").split(",") if c.strip())
     config = ReasonerConfig(cameras=cameras, continuous=args.continuous, frame_wait_s=args.frame_wait,
                             overlay=not args.no_overlay, scene_hints=args.oracle == "annotation",
-                            method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight))
+                            method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight,
+                                                        method=args.method))
     prompts = load_prompts(args.prompts)
     settings = settings_from_args(args)
     oracle = make_oracle(args.oracle, **oracle_options(args))

@@ -47,7 +47,7 @@ def grasp_message(result: GraspResult, frame: RgbdFrame, *, request_id: str, seq
         picks=result.wire_picks(), scene_context=result.scene_context, stopped_early=result.stopped_early,
         queries=result.queries, skipped_picks=result.skipped_picks,
         timings_s={**{k: float(v) for k, v in result.timings_s.items()}, **timings_s},
-        oracle=result.oracle, model=result.model,
+        oracle=result.oracle, model=result.model, method=result.method, refinements=list(result.refinements),
     )
 
 

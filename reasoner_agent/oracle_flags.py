@@ -16,6 +16,7 @@ import json
 from reasoner_agent.method.config import SCHEDULES
 from reasoner_agent.oracles import ORACLE_NAMES
 from shared.errors import ConfigError
+from shared.messages import METHODS, REFINEMENTS
 
 HTTP_ORACLES = ("openai", "ollama")
 # Flags named as the HTTP oracles' config fields they set.
@@ -53,6 +54,29 @@ def add_schedule_arguments(group: argparse._ArgumentGroup) -> None:
                             "the same answers give the same grasp")
     group.add_argument("--max-in-flight", "--max-inflight", dest="max_in_flight", type=int, default=4, metavar="N",
                        help="GRP requests outstanding at most, concurrent schedule (4)")
+
+
+def add_method_argument(group: argparse._ArgumentGroup, *, without: bool) -> None:
+    """--method paper|refined; with ``without``, --without NAME,... to turn refinements off one by one."""
+    group.add_argument("--method", choices=METHODS, default="paper",
+                       help="paper: ORACLE-Grasp as published (default); refined: with the refinements "
+                            f"({', '.join(REFINEMENTS)}) that use the sensor's colour and depth")
+    if without:
+        group.add_argument("--without", metavar="NAME,...", default="",
+                           help="refined: leave these refinements out (ablation), any of " + ", ".join(REFINEMENTS))
+
+
+def refinements_from(args: argparse.Namespace) -> list[str] | None:
+    """The refinements the flags ask for (None: the method's own); raises ConfigError."""
+    names = [n.strip() for n in args.without.split(",") if n.strip()]
+    if not names:
+        return None
+    unknown = [n for n in names if n not in REFINEMENTS]
+    if unknown:
+        raise ConfigError(f"--without {','.join(unknown)}: unknown; expected any of {', '.join(REFINEMENTS)}")
+    if args.method != "refined":
+        raise ConfigError("--without is for --method refined (the paper's method has no refinements)")
+    return [r for r in REFINEMENTS if r not in names]
 
 
 def oracle_options(args: argparse.Namespace) -> dict:

@@ -17,7 +17,9 @@ import cv2
 from reasoner_agent.method.config import DEPTH_MODES, MethodConfig
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.method.result import GraspResult
-from reasoner_agent.oracle_flags import KEY_HELP, add_oracle_arguments, add_schedule_arguments, oracle_options
+from reasoner_agent.oracle_flags import (
+    KEY_HELP, add_method_argument, add_oracle_arguments, add_schedule_arguments, oracle_options, refinements_from,
+)
 from reasoner_agent.oracles import make_oracle
 from reasoner_agent.oracles.base import OracleError
 from reasoner_agent.overlay import render_overlay
@@ -53,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     io.add_argument("-v", "--verbose", action="store_true", help="log what the oracle does (retries, replies)")
     add_oracle_arguments(p)
     m = p.add_argument_group("method (defaults: the paper's)")
+    add_method_argument(m, without=True)
     add_schedule_arguments(m)
     m.add_argument("--iterations", type=int, default=6, metavar="K", help="GRP iterations K (6)")
     m.add_argument("--grids", metavar="CxR,...", help="grids to use first, e.g. 3x4,5x6 (columns x rows, 3..9)")
@@ -133,13 +136,14 @@ def _method(args) -> GraspOptions:
                         early_stop_window=args.window, early_stop_rho=args.rho, early_stop=not args.no_early_stop,
                         orientation_refinement=not args.no_orientation_refinement,
                         depth_refinement=not args.no_depth_refinement,
-                        brief_explanation=not args.no_brief_explanation, scene_context=not args.no_scene_context)
+                        brief_explanation=not args.no_brief_explanation, scene_context=not args.no_scene_context,
+                        method=args.method, refinements=refinements_from(args))
 
 
 def _config(args) -> MethodConfig:
     return MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight, seed=args.seed,
                         alpha_min_deg=args.alpha_min_deg, depth_samples=args.depth_samples, r_ee_m=args.r_ee,
-                        depth_mode=args.depth_mode)
+                        depth_mode=args.depth_mode, method=args.method)
 
 
 def summary(result: GraspResult) -> str:

@@ -31,7 +31,18 @@ MAX_IMAGE_SIDE = 8192
 ARM_MODES = ("idle", "moving", "picking", "stopped", "error")
 ARM_COMMANDS = ("home", "reset", "pick", "auto", "stop")
 PICK_STATUSES = ("succeeded", "failed", "refused", "timeout", "stopped", "error")
-GRASP_STATUSES = ("ok", "failed")
+GRASP_STATUSES = ("ok", "failed", "no_object")
+# The method a grasp request asks for: "paper" is ORACLE-Grasp as published;
+# "refined" adds the refinements below, each of which a request may turn off.
+METHODS = ("paper", "refined")
+REFINEMENTS = (
+    "cell_weights",  # centroid and axis weigh each mask by its precision (fine cells more than coarse ones)
+    "tight_orientation",  # the orientation round views a crop around the crop round's cells
+    "surface_axis",  # the axis from the top surface the depth map shows around the grasp
+    "centre_across",  # the point centred across the axis on that surface
+    "depth_on_part",  # depth refinement only when the grasp point is off the part
+    "gripper_width",  # an axis the fingers can close across, or no grasp with the reason
+)
 
 
 def _require(ok: bool, field_name: str, expected: str) -> None:
@@ -123,8 +134,15 @@ class GraspOptions:
     depth_refinement: bool = True
     brief_explanation: bool = True
     scene_context: bool = True
+    method: str = ""  # one of METHODS; "" = the serving reasoner's own (its --method)
+    refinements: list[str] | None = None  # refined only: those to use; None = every one of REFINEMENTS
 
     def __post_init__(self) -> None:
+        _require(self.method in ("",) + METHODS, "method", f"one of {list(METHODS)} or \"\" (the reasoner's own)")
+        unknown = [r for r in self.refinements or () if r not in REFINEMENTS]
+        _require(not unknown, "refinements", f"names among {list(REFINEMENTS)} (unknown: {unknown})")
+        _require(not (self.method == "paper" and self.refinements), "refinements",
+                 "none with method \"paper\" (the paper's method has no refinements; ask for method \"refined\")")
         _require(1 <= self.iterations <= 49, "iterations", "K in 1..49")
         _require(0.0 <= self.iou_threshold <= 1.0, "iou_threshold", "γ in [0, 1]")
         _require(1 <= self.early_stop_window <= self.iterations, "early_stop_window", "m in 1..K")
@@ -220,6 +238,8 @@ class Grasp:
     timings_s: dict[str, float] = field(default_factory=dict)
     oracle: str = ""
     model: str = ""
+    method: str = ""  # the method that made it (METHODS); "" when none ran
+    refinements: list[str] = field(default_factory=list)  # those of "refined" that were on
 
     def __post_init__(self) -> None:
         _require(self.status in GRASP_STATUSES, "status", f"one of {list(GRASP_STATUSES)}")

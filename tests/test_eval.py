@@ -14,6 +14,7 @@ from tests.conftest import REPO, agent_env
 def test_eval_one_object_with_ablations(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "shared.cli", "eval", "--objects", "mug", "--trials", "1", "--ablation", "--k-sweep",
+         "--method", "refined",
          "--json", "--out", str(tmp_path)],
         cwd=REPO, env=agent_env(), capture_output=True, text=True, timeout=300,
     )
@@ -31,7 +32,8 @@ def test_eval_one_object_with_ablations(tmp_path):
     assert (tmp_path / "figure-sheet.png").stat().st_size > 0
     assert (tmp_path / "k-sweep.png").stat().st_size > 0
     trials = (tmp_path / "trials.jsonl").read_text().splitlines()
-    assert len(trials) == 1 + 4 + 4  # full pick + ablations + K sweep
+    assert len(trials) == 1 + 4 + 6 + 4  # full pick + the paper's ablations + each refinement left out + K sweep
+    assert {json.loads(t)["variant"] for t in trials} >= {"no_cell_weights", "no_gripper_width"}
 
 
 def test_eval_rejects_unknown_objects(tmp_path):

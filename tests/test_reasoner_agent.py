@@ -154,6 +154,21 @@ def test_request_options_are_used(client_settings, client_session):
     assert abs(grasp.pixel[0] - HANDLE[0]) < 60 and abs(grasp.pixel[1] - HANDLE[1]) < 60
 
 
+def test_the_request_chooses_the_method(client_settings, client_session):
+    grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
+    oracle = ScriptedOracle.aiming_at([HANDLE], context="a mug")
+    refined = GraspOptions(method="refined", refinements=["cell_weights"])
+    with running_agent(client_settings, oracle) as agent:  # a paper reasoner
+        deliver_frame(client_session, agent, frame_msg())
+        for rid, options in (("plain", None), ("ref", refined), ("bad", GraspOptions(refinements=["cell_weights"]))):
+            put(client_session, KEYS.request("overhead"), request_msg(rid, options=options))
+        got = {rid: grasps.wait_for(lambda k, g, _, rid=rid: g.request_id == rid, timeout_s=20)[1]
+               for rid in ("plain", "ref", "bad")}
+    assert got["plain"].method == "paper" and got["plain"].refinements == []
+    assert got["ref"].status == "ok" and got["ref"].method == "refined" and got["ref"].refinements == ["cell_weights"]
+    assert got["bad"].status == "failed" and "refined" in got["bad"].error
+
+
 def test_request_waits_for_a_fresh_frame(client_settings, client_session):
     grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
     with running_agent(client_settings, ScriptedOracle.aiming_at([HANDLE])) as agent:
@@ -279,6 +294,7 @@ def test_reasoner_help_and_bad_flags():
     out = subprocess.run([sys.executable, "-m", "reasoner_agent", "--help"], capture_output=True, text=True,
                          cwd=REPO, env=agent_env(), timeout=60)
     assert out.returncode == 0 and "--continuous" in out.stdout and "--base-url" in out.stdout
+    assert "--method {paper,refined}" in out.stdout
     bad = subprocess.run([sys.executable, "-m", "reasoner_agent", "--oracle", "geometric", "--model", "x"],
                          capture_output=True, text=True, cwd=REPO, env=agent_env(), timeout=60)
     assert bad.returncode == 2 and re.search(r"--model is for --oracle openai or ollama", bad.stderr)

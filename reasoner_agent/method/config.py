@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from shared.errors import ConfigError
+from shared.messages import METHODS, REFINEMENTS, GraspOptions
 
 SCHEDULES = ("concurrent", "sequential")
 DEPTH_MODES = ("layered", "literal")
@@ -46,6 +47,9 @@ class MethodConfig:
     seed: seeds the grid schedule (the same seed gives the same grids).
     max_zoom: largest magnification of a cropped view.
     min_crop_px: smallest side of a crop, in original pixels.
+    method: the method of a request that names none: ``paper`` (ORACLE-Grasp
+        as published, the default) or ``refined`` (with the refinements of
+        :data:`shared.messages.REFINEMENTS`).
     """
 
     alpha_min_deg: float = 10.0
@@ -59,8 +63,10 @@ class MethodConfig:
     seed: int = 0
     max_zoom: float = 4.0
     min_crop_px: float = 24.0
+    method: str = "paper"
 
     def __post_init__(self) -> None:
+        _check(self.method in METHODS, "method", f"one of {list(METHODS)}", self.method)
         _check(0.0 <= self.alpha_min_deg < 90.0, "alpha_min_deg", "degrees in [0, 90)", self.alpha_min_deg)
         _check(1 <= self.depth_samples <= 1000, "depth_samples", "w in 1..1000", self.depth_samples)
         _check(0.0 < self.r_ee_m <= 0.5, "r_ee_m", "a clearance radius in (0, 0.5] m", self.r_ee_m)
@@ -76,3 +82,16 @@ class MethodConfig:
 def _check(ok: bool, name: str, expected: str, got: object) -> None:
     if not ok:
         raise ConfigError(f"MethodConfig.{name}: expected {expected}, got {got!r}")
+
+
+def refinements_of(options: GraspOptions, config: MethodConfig) -> frozenset[str]:
+    """The refinements one prediction uses: none for ``paper``; for ``refined``
+    the request's list, or every one when it names none. The request's method
+    wins over the predictor's default. Raises ConfigError when a request
+    names refinements for a predictor whose default is ``paper`` but no method."""
+    method = options.method or config.method
+    if method == "paper":
+        if options.refinements:
+            raise ConfigError(f"refinements {options.refinements} need method 'refined' (this one runs 'paper')")
+        return frozenset()
+    return frozenset(REFINEMENTS if options.refinements is None else options.refinements)

@@ -29,7 +29,7 @@ from contextlib import nullcontext
 import numpy as np
 
 from reasoner_agent.method import depth as depth_refinement
-from reasoner_agent.method.config import MethodConfig
+from reasoner_agent.method.config import MethodConfig, refinements_of
 from reasoner_agent.method.geometry import aggregate, polygon_centre
 from reasoner_agent.method.grids import MAX_GRIDS, grid_schedule
 from reasoner_agent.method.result import STATUS_FAILED, GraspResult
@@ -47,6 +47,8 @@ class _Run:
     def __init__(self, *, oracle, rgb, depth, options, config, prompts, context, hint, pool):
         self.oracle, self.rgb, self.depth, self.hint, self.pool = oracle, rgb, depth, hint, pool
         self.options, self.config, self.prompts, self.context = options, config, prompts, context
+        self.method = options.method or config.method
+        self.refinements = refinements_of(options, config)
         self.height, self.width = rgb.shape[:2]
         # At most max(K, 2m) picks while searching, then m to orient; every pair once (49 at most).
         needed = min(max(options.iterations, 2 * options.early_stop_window) + options.early_stop_window, MAX_GRIDS)
@@ -120,12 +122,13 @@ def predict_grasp(rgb: np.ndarray, *, oracle: Oracle, depth: np.ndarray | None =
     """One grasp for ``rgb`` (h, w, 3) uint8 RGB; ``depth`` (h, w) metres.
 
     Depth refinement and ``p_camera`` need both ``depth`` and ``intrinsics``.
-    Raises ValueError on bad image shapes, OracleError when the oracle
-    cannot answer at all.
+    Raises ValueError on bad image shapes, ConfigError on options that do
+    not fit the method, OracleError when the oracle cannot answer at all.
     """
     t0 = time.perf_counter()
     _check_inputs(rgb, depth, intrinsics)
     options, config = options or GraspOptions(), config or MethodConfig()
+    refinements_of(options, config)  # options that do not fit the method fail before any query
     prompts = prompts or load_prompts()
     context, scp_s = "", 0.0
     if options.scene_context:
@@ -158,6 +161,7 @@ def _finish(run: _Run, *, t0, scp_s, grp_s, stopped_early, crop, alpha_deg, intr
     common = dict(image_size=(run.width, run.height), picks=tuple(run.picks), scene_context=run.context,
                   stopped_early=stopped_early, alpha_deg=alpha_deg, queries=len(run.picks),
                   skipped_picks=sum(p.skipped for p in run.picks), oracle=run.oracle.name, model=run.oracle.model,
+                  method=run.method, refinements=tuple(sorted(run.refinements)),
                   crop=None if crop is None else (crop.cu, crop.cv, crop.width, crop.height))
     timings = {"scp": scp_s, "grp": grp_s, "views": run.views_s}
     if not run.masks:

@@ -55,7 +55,9 @@ class GraspResult:
     r(z*) at the refined depth. ``intersections`` counts the IoU masks added
     (s). ``alpha_deg`` is the angle that decided the orientation refinement
     (None when it did not run); ``timings_s`` has scp, grp, views, aggregate,
-    refine, total, oracle_wait and method (total − oracle_wait).
+    refine, total, oracle_wait and method (total − oracle_wait). ``method``
+    is the method that ran (``paper`` or ``refined``) and ``refinements``
+    those of ``refined`` that were on.
     """
 
     status: str = STATUS_OK
@@ -81,6 +83,8 @@ class GraspResult:
     timings_s: dict[str, float] = field(default_factory=dict)
     oracle: str = ""
     model: str = ""
+    method: str = "paper"
+    refinements: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -106,6 +110,7 @@ class GraspResult:
             "stopped_early": self.stopped_early, "crop": None if self.crop is None else list(self.crop),
             "alpha_deg": self.alpha_deg, "intersections": self.intersections, "queries": self.queries,
             "skipped_picks": self.skipped_picks, "timings_s": dict(self.timings_s),
-            "oracle": self.oracle, "model": self.model,
+            "oracle": self.oracle, "model": self.model, "method": self.method,
+            "refinements": list(self.refinements),
         }
 

@@ -20,6 +20,7 @@ from shared.cell.client import CellClient, StepTimeout
 from shared.cell.launcher import AgentDied, AgentSpec, Cell, interrupt_on_sigterm
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
+from shared.messages import METHODS
 from shared.session import AgentRuntime
 
 ORACLES = ("geometric", "annotation", "openai", "ollama")
@@ -38,8 +39,11 @@ class CellOptions:
     record: Path | None = None
     log_dir: Path = Path("out/logs")
     robot_mjcf: str = ""
+    method: str = "paper"  # the reasoner's --method: what requests naming none get
 
     def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise OracleGraspError(f"--method {self.method!r}: expected one of {list(METHODS)}")
         if self.oracle not in ORACLES:
             raise OracleGraspError(f"--oracle {self.oracle!r}: expected one of {list(ORACLES)}")
         if self.oracle in ("openai", "ollama") and not self.base_url:
@@ -56,7 +60,7 @@ def cell_specs(opts: CellOptions) -> list[AgentSpec]:
                        + (["--robot-mjcf", opts.robot_mjcf] if opts.robot_mjcf else []), role="arm", stop_order=2))
     specs.append(AgentSpec(name="camera", argv=["camera", "--source", "mujoco", "--world", "cell", "--camera", "overhead",
                                                 "--rate", str(opts.camera_rate_hz)], role="camera", stop_order=0))
-    reasoner = ["reasoner", "--oracle", opts.oracle, "--cameras", "overhead"]
+    reasoner = ["reasoner", "--oracle", opts.oracle, "--cameras", "overhead", "--method", opts.method]
     if opts.base_url:
         reasoner += ["--base-url", opts.base_url]
     if opts.model:
@@ -79,11 +83,12 @@ def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="count", default=0)
 
 
-def cell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None = None) -> CellOptions:
+def cell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None = None,
+                 method: str = "paper") -> CellOptions:
     """The CellOptions of the flags :func:`add_cell_arguments` added; raises OracleGraspError."""
     return CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
                        realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=log_dir,
-                       robot_mjcf=args.robot_mjcf)
+                       robot_mjcf=args.robot_mjcf, method=method)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -93,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", type=Path, default=None, help="MCAP file to record the bus to (default OUT/cell.mcap)")
     p.add_argument("--no-record", action="store_true", help="do not record")
     p.add_argument("--pick-timeout", type=float, default=180.0, help="seconds one pick may take")
+    p.add_argument("--method", choices=METHODS, default="paper",
+                   help="paper: ORACLE-Grasp as published; refined: with the refinements that use colour and depth")
     add_cell_arguments(p)
     return p
 
@@ -184,13 +191,13 @@ def main(argv: list[str] | None = None) -> int:
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else (lambda s: print(s, flush=True))
     interrupt_on_sigterm()
     try:
-        opts = cell_options(args, log_dir=out / "logs", record=record)
+        opts = cell_options(args, log_dir=out / "logs", record=record, method=args.method)
     except OracleGraspError as exc:
         print(f"oracle-grasp demo: error: {exc}", file=sys.stderr)
         return 2
     start = time.monotonic()
     lines: list[PickLine] = []
-    say(f"starting the cell (router, {'recorder, ' if record else ''}arm, camera, reasoner with the {args.oracle} oracle); logs in {opts.log_dir}")
+    say(f"starting the cell (router, {'recorder, ' if record else ''}arm, camera, reasoner with the {args.oracle} oracle, {args.method} method); logs in {opts.log_dir}")
     try:
         with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
                 AgentRuntime(role="demo", settings=cell.settings, handle_signals=False) as rt:

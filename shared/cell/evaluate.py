@@ -26,7 +26,7 @@ from shared.cell.metrics import axis_error_deg, closest
 from shared.cell.progress import Progress
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
-from shared.messages import Grasp, GraspOptions, SimModel, SimState
+from shared.messages import METHODS, REFINEMENTS, Grasp, GraspOptions, SimModel, SimState, replace
 from shared.session import AgentRuntime
 
 # The paper's ablations (Table 2: w/o GR, w/o OR, w/o BE; Table 1: w/o SCP).
@@ -83,15 +83,21 @@ def scene_seed(*, base: int, trial: int, object_index: int, library_size: int = 
     return base + max(SEED_STRIDE, library_size) * trial + object_index
 
 
-def variants(ablation: bool, k_sweep: bool) -> dict[str, GraspOptions]:
+def variants(ablation: bool, k_sweep: bool, *, method: str = "paper") -> dict[str, GraspOptions]:
+    """The grasp requests made on each scene before the pick, by variant name,
+    all in ``method``; with ``refined`` the ablation also leaves out each
+    refinement in turn (``no_<name>``)."""
     out = dict(ABLATIONS) if ablation else {}
+    if ablation and method == "refined":
+        out.update({f"no_{name}": GraspOptions(refinements=[r for r in REFINEMENTS if r != name])
+                    for name in REFINEMENTS})
     if k_sweep:
         out.update({f"K={k}": GraspOptions(iterations=k, early_stop=False) for k in K_SWEEP})
-    return out
+    return {name: replace(o, method=method) for name, o in out.items()}
 
 
 def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
-              sheet: dict[str, bytes]) -> list[Trial]:
+              sheet: dict[str, bytes], *, method: str = "paper") -> list[Trial]:
     scene = client.reset(object_name=obj, seed=seed)
     ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
     rows = []
@@ -101,7 +107,7 @@ def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[st
         rows.append(score(grasp, _hint(scene.model, state, grasp), variant=name, **ident))
         progress.step(f"{obj} #{trial} {name}")
     state = client.latest_state()
-    result, grasp = client.pick()
+    result, grasp = client.pick(options=GraspOptions(method=method))
     hint = _hint(scene.model, state, grasp) if grasp is not None else None
     if hint is not None:
         row = score(grasp, hint, variant="full", **ident)
@@ -124,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--objects", default="all", help="'all' or a comma list of library objects (e.g. mug,hammer)")
     p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object")
+    p.add_argument("--method", choices=METHODS, default="paper",
+                   help="paper: ORACLE-Grasp as published; refined: with the refinements that use colour and depth "
+                        "(with --ablation, each left out in turn)")
     p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
     p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
     add_cell_arguments(p)
@@ -144,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     except OracleGraspError as exc:
         print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
         return 2
-    extra = variants(args.ablation, args.k_sweep)
+    extra = variants(args.ablation, args.k_sweep, method=args.method)
     rows: list[Trial] = []
     sheet: dict[str, bytes] = {}
     start = time.monotonic()
@@ -160,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
                 index = library.index(obj) if obj in library else i
                 for t in range(args.trials):
                     seed = scene_seed(base=args.seed, trial=t, object_index=index, library_size=len(library))
-                    rows += run_scene(client, obj, t, seed, extra, progress, sheet)
+                    rows += run_scene(client, obj, t, seed, extra, progress, sheet, method=args.method)
     except KeyboardInterrupt:
         print("interrupted: the cell is stopped; partial results not written", file=sys.stderr)
         return 130

@@ -35,6 +35,8 @@ def all_messages() -> list:
         GraspRequest(header=Header.now(), request_id="r-1", camera="overhead", not_before_ns=123,
                      deadline_wall_ns=2**62, options=GraspOptions(iterations=9, grids=[(3, 3), (9, 9)], early_stop=False)),
         GraspRequest(header=Header(), request_id="ü-ñ", camera="overhead"),
+        GraspRequest(header=Header(), request_id="m-1", camera="overhead",
+                     options=GraspOptions(method="refined", refinements=["cell_weights", "gripper_width"])),
         Grasp(header=Header(seq=3), request_id="r-1", frame=frame_ref, pixel=(0.0, 479.5), refined_pixel=(1.0, 2.0),
               angle_rad=-np.pi / 2, depth_m=0.512, p_camera=(0.01, -0.02, 0.512), p_world=(0.5, 0.0, 0.02),
               picks=[Pick(round="initial", grid=(3, 4), cell=11, polygon=[(0.0, 0.0), (10.5, 0.0), (10.5, 10.0), (0.0, 10.0)],
