@@ -50,6 +50,19 @@ class ArmConfig:
                               f"{self.sim_rate_hz}, {self.arm_rate_hz}, {self.idle_arm_rate_hz}")
 
 
+def describe_command(cmd: ArmCommand) -> str:
+    """One log phrase for a command: its name, what it names, its id."""
+    parts = []
+    if cmd.command in ("reset", "auto"):
+        parts.append(f"object {cmd.object_name or '(drawn)'}")
+        parts.append(f"seed {cmd.seed if cmd.seed >= 0 else '(next)'}")
+    if cmd.command == "auto":
+        parts.append(f"count {cmd.count}")
+    if cmd.request_id:
+        parts.append(f"id {cmd.request_id}")
+    return f"{cmd.command} ({', '.join(parts)})" if parts else cmd.command
+
+
 class Halt:
     """A stop that reaches the sim thread from any thread, in order with commands.
 
@@ -104,6 +117,7 @@ class ArmAgent:
         self._seq = {"sim": 0, "arm": 0}
         self._timers = {"sim": RateTimer(self.config.sim_rate_hz), "arm": RateTimer(self.config.idle_arm_rate_hz)}
         self.cycle = PickCycle(self)
+        self.last_command_id = ""
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -174,23 +188,17 @@ class ArmAgent:
         if cmd.command == "stop":
             self.cell.sim.hold_here()
             log.info("stop: holding at the current pose")
-            self.publish_state("stopped", force=True)
+            self._finish(cmd, "stopped")
             return
         if halted.is_set():
-            log.info("%s %s dropped: a stop came after it", cmd.command, cmd.request_id or "")
+            log.info("%s dropped: a stop came after it", describe_command(cmd))
             if cmd.command in ("pick", "auto"):
                 self.cycle.publish_stopped(cmd.request_id, "a stop came before the pick started")
+            self._finish(cmd, "stopped")
             return
-        log.info("command %s %s", cmd.command, cmd.request_id or "")
+        log.info("command %s", describe_command(cmd))
         try:
-            if cmd.command == "home":
-                self.cycle.go_observe(halted, mode="moving", camera=cmd.camera)
-            elif cmd.command == "reset":
-                self.reset(seed=cmd.seed, object_name=cmd.object_name)
-            elif cmd.command == "pick":
-                self.cycle.pick(cmd, halted)
-            elif cmd.command == "auto":
-                self.cycle.auto(cmd, halted)
+            mode = self._dispatch(cmd, halted)
         except (ConfigError, KeyError) as exc:
             # A bad command (an unknown object, a scene that cannot be placed) is
             # reported and the cell stays as it was; the agent goes on.
@@ -198,6 +206,27 @@ class ArmAgent:
             log.error("command %s failed: %s", cmd.command, reason)
             if cmd.command in ("pick", "auto"):
                 self.cycle.publish_error(cmd.request_id, reason)
+            mode = "error"
+        self._finish(cmd, mode)
+
+    def _dispatch(self, cmd: ArmCommand, halted: "HaltToken") -> str:
+        """Run one command; the mode the arm is left in."""
+        if cmd.command == "home":
+            if not self.cycle.go_observe(halted, mode="moving", camera=cmd.camera):
+                return "stopped"
+            self.rt.log.info("home: at the %s observe pose", cmd.camera)
+        elif cmd.command == "reset":
+            self.reset(seed=cmd.seed, object_name=cmd.object_name)
+        elif cmd.command == "pick":
+            self.cycle.pick(cmd, halted)
+        elif cmd.command == "auto":
+            self.cycle.auto(cmd, halted)
+        return "stopped" if halted.is_set() else "idle"
+
+    def _finish(self, cmd: ArmCommand, mode: str) -> None:
+        """Say the command is done: an ArmState naming it, at once."""
+        self.last_command_id = cmd.request_id
+        self.publish_state(mode, force=True)
 
     def reset(self, *, seed: int, object_name: str) -> None:
         self.cell.reset(seed=None if seed < 0 else seed, object_name=object_name)
@@ -222,7 +251,8 @@ class ArmAgent:
             self.rt.put(self.keys.sim_state(cfg.world), self.cell.sim_state(cfg.world, seq=self._seq["sim"]), drop=True)
         if timers["arm"].due(now) or force:
             self._seq["arm"] += 1
-            self.rt.put(self.keys.arm_state(cfg.arm), self.cell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"]),
+            self.rt.put(self.keys.arm_state(cfg.arm), self.cell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"],
+                                                                     last_command_id=self.last_command_id),
                         drop=True)
 
     def _encode_model(self) -> tuple[bytes, str]:

@@ -133,11 +133,12 @@ class Cell:
     def sim_model(self, world_name: str) -> SimModel:
         return self.world.to_sim_model(world_name)
 
-    def arm_state(self, arm: str, *, mode: str, seq: int = 0) -> ArmState:
+    def arm_state(self, arm: str, *, mode: str, seq: int = 0, last_command_id: str = "") -> ArmState:
         p, quat = self.sim.tcp_pose()
         return ArmState(
             header=Header.now(seq=seq, stamp_ns=self.sim.time_ns), arm=arm,
             q=tuple(float(v) for v in self.sim.q()), dq=tuple(float(v) for v in self.sim.dq()),
             gripper_width_m=self.sim.gripper_width(),
             T_world_ee=Pose(p=tuple(float(v) for v in p), q_wxyz=tuple(float(v) for v in quat)), mode=mode,
+            last_command_id=last_command_id,
         )

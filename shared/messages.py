@@ -238,6 +238,9 @@ class ArmState:
     gripper_width_m: float = 0.0
     T_world_ee: Pose = field(default_factory=Pose)
     mode: str = "idle"
+    # The request id of the last command the arm finished (home, reset, pick, auto),
+    # so that an operator waiting on a home or a reset knows when it is done.
+    last_command_id: str = ""
 
     def __post_init__(self) -> None:
         _require(self.mode in ARM_MODES, "mode", f"one of {list(ARM_MODES)}")

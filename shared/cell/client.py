@@ -21,6 +21,14 @@ from shared.messages import (
 from shared.session import AgentRuntime
 
 
+def put_command(rt: AgentRuntime, *, arm: str, command: str, **fields: Any) -> ArmCommand:
+    """Build an ``ArmCommand`` and put it on ``arm/{arm}/command``: every client's commands go
+    through here, so whatever a command must carry to be obeyed is added in one place."""
+    cmd = ArmCommand(header=Header.now(), command=command, **fields)
+    rt.put(rt.keys.arm_command(arm), cmd)
+    return cmd
+
+
 class StepTimeout(OracleGraspError):
     """The cell did not answer a step in time."""
 
@@ -96,8 +104,8 @@ class CellClient:
         """The reasoner's latest overlay (JPEG), if one came."""
         return self._viz
 
-    def command(self, command: str, **fields: Any) -> None:
-        self.rt.put(self.rt.keys.arm_command(self.arm), ArmCommand(header=Header.now(), command=command, **fields))
+    def command(self, command: str, **fields: Any) -> ArmCommand:
+        return put_command(self.rt, arm=self.arm, command=command, **fields)
 
     def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
         for reply in self.rt.session.get(self.rt.keys.sim_model(self.world), timeout=timeout_s):
