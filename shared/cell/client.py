@@ -22,6 +22,18 @@ from shared.session import AgentRuntime
 from shared.signing import Signer, sign
 
 
+def put_command(rt: AgentRuntime, *, arm: str, command: str, signer: Signer | None = None,
+                **fields: Any) -> ArmCommand:
+    """Build an ``ArmCommand``, sign it with ``signer`` (the operator's key; an arm that enforces
+    signed commands obeys no other) and put it on ``arm/{arm}/command``: every client's commands
+    go through here, so whatever a command must carry to be obeyed is added in one place."""
+    cmd = ArmCommand(header=Header.now(), command=command, **fields)
+    if signer is not None:
+        cmd = sign(cmd, signer)
+    rt.put(rt.keys.arm_command(arm), cmd)
+    return cmd
+
+
 class StepTimeout(OracleGraspError):
     """The cell did not answer a step in time."""
 
@@ -100,9 +112,8 @@ class CellClient:
         """The reasoner's latest overlay (JPEG), if one came."""
         return self._viz
 
-    def command(self, command: str, **fields: Any) -> None:
-        cmd = ArmCommand(header=Header.now(), command=command, **fields)
-        self.rt.put(self.rt.keys.arm_command(self.arm), sign(cmd, self.signer) if self.signer else cmd)
+    def command(self, command: str, **fields: Any) -> ArmCommand:
+        return put_command(self.rt, arm=self.arm, command=command, signer=self.signer, **fields)
 
     def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
         for reply in self.rt.session.get(self.rt.keys.sim_model(self.world), timeout=timeout_s):
