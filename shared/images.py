@@ -147,7 +147,41 @@ def _imencode(ext: str, arr: np.ndarray, params: list[int]) -> bytes:
     return buf.tobytes()
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# JPEG start-of-frame markers (baseline, progressive, lossless, ...): they carry the size.
+_JPEG_SOF = frozenset((0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF))
+
+
+def compressed_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a PNG's IHDR or a JPEG's start-of-frame, read without decoding; None if neither."""
+    if data[:8] == _PNG_SIGNATURE and data[12:16] == b"IHDR" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 9 <= len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in _JPEG_SOF:
+            return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
+        if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # markers without a length
+            i += 2
+            continue
+        i += 2 + int.from_bytes(data[i + 2:i + 4], "big")
+    return None
+
+
 def _imdecode(image: Image, flags: int) -> np.ndarray:
+    # The size is checked before decoding: a 136 kB PNG that declares a huge image in its own header
+    # once cost 800 MB per decode although the message said 640x480.
+    size = compressed_size(image.data)
+    if size != (image.width, image.height):
+        got = "no readable PNG/JPEG header" if size is None else f"a header of {size[0]}x{size[1]}"
+        raise SchemaError(_SCHEMA, "data", f"a {image.width}x{image.height} {image.encoding} image", got)
     arr = cv2.imdecode(np.frombuffer(image.data, np.uint8), flags)
     if arr is None:
         raise SchemaError(_SCHEMA, "data", f"decodable {image.encoding} bytes", f"{len(image.data)} undecodable bytes")

@@ -65,3 +65,13 @@ def test_keys_cli_makes_keys_and_refuses_to_overwrite(tmp_path) -> None:
     again = run("make", "operator", "--out", str(tmp_path / "k"))
     assert again.returncode == 2 and "--force" in again.stderr
     assert run("id", str(tmp_path / "k" / "operator.pub")).stdout.split()[0] == load_signer(tmp_path / "k" / "operator.key").key_id
+
+
+def test_images_are_checked_against_their_own_header_before_decoding() -> None:
+    from shared.errors import SchemaError
+    from shared.images import decode_rgb
+    from tests.helpers.fuzz import png_bomb
+
+    bomb = png_bomb("overhead").rgb  # 640x480 said, 8000x8000 in its header
+    with pytest.raises(SchemaError, match="8000x8000"):
+        decode_rgb(bomb)

@@ -114,6 +114,10 @@ class Cell:
             if rc is not None:
                 raise AgentDied(f"{run.spec.name} exited with code {rc}; last log lines:\n{_tail(run.log_path)}")
 
+    def pids(self) -> dict[str, int]:
+        """The process id of each agent, by name (the router included)."""
+        return {run.spec.name: run.proc.pid for run in self._running}
+
     def stop(self) -> None:
         """SIGTERM every agent (in stop order), then kill what is still there."""
         for run in sorted(self._running, key=lambda r: r.spec.stop_order):
