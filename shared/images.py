@@ -180,7 +180,7 @@ def _imdecode(image: Image, flags: int) -> np.ndarray:
     # once cost 800 MB per decode although the message said 640x480.
     size = compressed_size(image.data)
     if size != (image.width, image.height):
-        got = "no readable PNG/JPEG header" if size is None else f"a header of {size[0]}x{size[1]}"
+        got = "undecodable bytes (no PNG/JPEG header)" if size is None else f"{size[0]}x{size[1]} in its header"
         raise SchemaError(_SCHEMA, "data", f"a {image.width}x{image.height} {image.encoding} image", got)
     arr = cv2.imdecode(np.frombuffer(image.data, np.uint8), flags)
     if arr is None:
