@@ -46,6 +46,7 @@ import mujoco
 import numpy as np
 
 from arm_agent.limits import FRANKA_Q_LOWER, FRANKA_Q_UPPER, GRIPPER_WIDTH_MAX_M
+from arm_agent.model_files import inline_files
 from shared.errors import ConfigError
 
 
@@ -262,7 +263,7 @@ def load_robot_spec(path: str | Path) -> mujoco.MjSpec:
         raise RobotModelError(
             f"robot model {path} lacks {', '.join(missing)}; it needs joints "
             f"{', '.join(ARM_JOINTS + FINGER_JOINTS)} and a body {HAND_BODY!r}")
-    _inline_files(spec, path)
+    inline_files(spec, path, key_prefix="robot_", error=RobotModelError)
     if TCP_SITE not in _names(spec.sites):
         spec.body(HAND_BODY).add_site(name=TCP_SITE, pos=[0.0, 0.0, TCP_OFFSET_M], size=[0.004, 0, 0])
     wanted = set(ARM_ACTUATORS) | {GRIPPER_ACTUATOR}
@@ -271,28 +272,6 @@ def load_robot_spec(path: str | Path) -> mujoco.MjSpec:
             spec.delete(element)
         add_actuation(spec)
     return spec
-
-
-def _inline_files(spec: mujoco.MjSpec, path: Path) -> None:
-    """Move mesh, texture and height-field files into ``spec.assets`` so the model
-    (and its export) needs no files: a remote renderer gets them as assets."""
-    base = Path(spec.modelfiledir or path.parent)
-    dirs = {"mesh": spec.meshdir, "texture": spec.texturedir, "hfield": ""}
-    assets = dict(spec.assets)
-    for kind, elements in (("mesh", spec.meshes), ("texture", spec.textures), ("hfield", spec.hfields)):
-        for i, element in enumerate(elements):
-            if not element.file:
-                continue
-            source = base / dirs[kind] / element.file
-            key = f"robot_{kind}{i}_{Path(element.file).name}"
-            try:
-                assets[key] = source.read_bytes()
-            except OSError as exc:
-                raise RobotModelError(f"robot model {path}: cannot read {kind} file {source}: {exc}") from exc
-            element.file = key
-    spec.meshdir = ""
-    spec.texturedir = ""
-    spec.assets = assets
 
 
 def dh_flange_pose(q: np.ndarray) -> np.ndarray:

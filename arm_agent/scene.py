@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from arm_agent import franka
-from arm_agent.objects import LIBRARY, ObjectSpec, get_object, jitter_palette
+from arm_agent.objects import LIBRARY, SceneObject, get_object, jitter_palette
 from shared.errors import ConfigError
 
 TABLE_TOP_Z = 0.0
@@ -114,7 +114,8 @@ def draw_scene(seed: int, *, config: WorldConfig, object_name: str | None = None
     names = list(LIBRARY)
     name = names[int(rng.integers(len(names)))] if object_name is None else object_name
     spec = get_object(name)
-    grasps_xy = np.array([g.center[:2] for g in spec.grasps])
+    # Without annotations (a user's file) the object's centre must be in reach instead.
+    grasps_xy = np.array([g.center[:2] for g in spec.grasps] or [(0.0, 0.0)])
     footprint = spec.footprint_xy()
     reach, view = (config.reach_x_m, config.reach_y_m), overhead_view_box(config)
     for _ in range(_MAX_PLACEMENT_TRIES):
@@ -223,9 +224,11 @@ def _quat_from_axes(x_axis, y_axis) -> list[float]:
     return quat.tolist()
 
 
-def _add_object(spec: mujoco.MjSpec, obj: ObjectSpec, scene: Scene) -> None:
+def _add_object(spec: mujoco.MjSpec, obj: SceneObject, scene: Scene) -> None:
     half = scene.yaw / 2
     body = spec.worldbody.add_body(name=OBJECT_BODY, pos=[scene.x, scene.y, TABLE_TOP_Z + _SPAWN_GAP_M],
                                    quat=[math.cos(half), 0.0, 0.0, math.sin(half)])
     body.add_freejoint(name=OBJECT_JOINT)
     obj.build(body, scene.palette)
+    if obj.assets:  # an object from files brings its meshes and textures
+        spec.assets = {**spec.assets, **obj.assets}

@@ -111,6 +111,11 @@ class ObjectSpec:
         """Corners (4 per part, 2) of every part's bounding rectangle on the table, object frame (m)."""
         return np.vstack([p.footprint_xy() for p in self.parts])
 
+    @property
+    def assets(self) -> dict[str, bytes]:
+        """Files the object brings into the cell's spec: none, it is all primitives."""
+        return {}
+
     def build(self, body: mujoco.MjsBody, palette: Palette) -> None:
         for part in self.parts:
             part.add_to(body, palette[part.colour])
