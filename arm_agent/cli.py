@@ -7,7 +7,8 @@ import sys
 
 from arm_agent.agent import ArmAgent, ArmConfig
 from arm_agent.cell import CellConfig
-from arm_agent.objects import object_names
+from arm_agent.objects import add_object_file, get_object, object_names
+from arm_agent.objects.files import MESH_SUFFIXES, MJCF_SUFFIXES
 from arm_agent.world import robot_mjcf_path
 from shared.errors import ConfigError
 from shared.logs import setup_logging
@@ -36,6 +37,14 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="seed of the first scene (default: 0); resets take the next")
     g.add_argument("--object", default="", metavar="NAME",
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
+    g.add_argument("--object-mjcf", default="", metavar="FILE.xml",
+                   help="the first scene's object from an MJCF (a body named 'object': visual meshes with textures, "
+                        "collision geoms or hulls; grasp annotations from FILE.grasps.json beside it, if any)")
+    g.add_argument("--object-mesh", default="", metavar="FILE.obj|stl",
+                   help="the first scene's object from one mesh, touched through its convex hull")
+    g.add_argument("--object-mass", type=float, default=0.2, metavar="KG", help="mass of --object-mesh (default: 0.2)")
+    g.add_argument("--object-scale", type=float, default=1.0, metavar="S",
+                   help="scale of --object-mesh to metres (default: 1; 0.001 for millimetres)")
     g.add_argument("--grasp-timeout-s", type=float, default=60.0, metavar="S",
                    help="how long a pick waits for a grasp before it ends with 'timeout' (default: 60)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
@@ -50,11 +59,29 @@ def _mjcf(value: str) -> str:
 
 
 def config_from_args(args: argparse.Namespace) -> ArmConfig:
-    if args.object and args.object not in object_names():
-        raise ConfigError(f"--object {args.object!r}: expected one of {', '.join(object_names())}")
-    cell = CellConfig(seed=args.seed, object_name=args.object, realtime=args.realtime, speed=args.speed,
+    object_name = _first_object(args)
+    cell = CellConfig(seed=args.seed, object_name=object_name, realtime=args.realtime, speed=args.speed,
                       robot_mjcf=args.robot_mjcf)
     return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s)
+
+
+def _first_object(args: argparse.Namespace) -> str:
+    """The first scene's object name (a file is loaded and registered under its path); raises ConfigError."""
+    given = [flag for flag, value in (("--object", args.object), ("--object-mjcf", args.object_mjcf),
+                                      ("--object-mesh", args.object_mesh)) if value]
+    if len(given) > 1:
+        raise ConfigError(f"{' and '.join(given)}: give one object")
+    if args.object_mjcf:
+        if not args.object_mjcf.lower().endswith(MJCF_SUFFIXES):
+            raise ConfigError(f"--object-mjcf {args.object_mjcf}: expected an .xml file")
+        return add_object_file(args.object_mjcf).name
+    if args.object_mesh:
+        if not args.object_mesh.lower().endswith(MESH_SUFFIXES):
+            raise ConfigError(f"--object-mesh {args.object_mesh}: expected {' or '.join(MESH_SUFFIXES)}")
+        return add_object_file(args.object_mesh, mass_kg=args.object_mass, scale=args.object_scale).name
+    if args.object:
+        get_object(args.object)  # an unknown name fails here, listing those that exist
+    return args.object
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,13 +15,16 @@ API: :class:`World` (``model``, ``data``, ``scene``, ``model_id``,
 
 from __future__ import annotations
 
+import re
 import uuid
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from arm_agent import franka
-from arm_agent.objects import LIBRARY, get_object
+from arm_agent.objects import get_object, reset_names
+from arm_agent.objects.files import is_object_path
 from arm_agent.scene import (CAMERAS, OBJECT_BODY, OBJECT_JOINT, TABLE_TOP_Z, Scene, WorldConfig, build_spec,
                              draw_scene, overhead_view_box, robot_mjcf_path)
 from shared.annotations import pose_matrix
@@ -77,7 +80,9 @@ class World:
         t_prev = self.data.time if getattr(self, "data", None) is not None else 0.0
         self.data = mujoco.MjData(self.model)
         self.data.time = t_prev
-        self.model_id = f"{self.scene.object_name.replace(' ', '_')}-{seed}-{uuid.uuid4().hex[:8]}"
+        # A file's path names the object: keep ids short and free of separators.
+        stem = Path(self.scene.object_name).name.split(".")[0] if is_object_path(self.scene.object_name) else self.scene.object_name
+        self.model_id = f"{re.sub(r'[^A-Za-z0-9_-]', '_', stem)}-{seed}-{uuid.uuid4().hex[:8]}"
         self.object_spec = get_object(self.scene.object_name)
         self._object_qpos = int(self.model.joint(OBJECT_JOINT).qposadr[0])
         self.set_arm(OBSERVE_Q if arm_q is None else arm_q, gripper_width_m=franka.GRIPPER_MAX_WIDTH_M)
@@ -126,7 +131,7 @@ class World:
         return SimModel(header=header or Header.now(stamp_ns=self.time_ns), world=world_name,
                         model_id=self.model_id, mjcf=self._spec.to_xml(), assets=assets, cameras=cameras,
                         object_name=self.scene.object_name, object_body=OBJECT_BODY,
-                        annotations=list(self.object_spec.grasps), library=list(LIBRARY))
+                        annotations=list(self.object_spec.grasps), library=reset_names())
 
     def to_sim_state(self, world_name: str, *, seq: int = 0, with_qvel: bool = False) -> SimState:
         """The state a renderer replays: sim time and qpos (and qvel if asked)."""

@@ -329,6 +329,10 @@ class GraspAnnotation:
     label: str = ""
 
 
+# Names in SimModel.library that start with this are scanned objects (an optional library), not primitives.
+SCANNED_OBJECT_PREFIX = "libero:"
+
+
 @message
 @dataclass(frozen=True, kw_only=True)
 class SimModel:

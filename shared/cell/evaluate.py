@@ -16,6 +16,7 @@ import json
 import sys
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 from shared.annotations import SceneHint, pixel_to_camera, project_annotations
 from shared.cell import report
@@ -26,7 +27,7 @@ from shared.cell.metrics import axis_error_deg, closest
 from shared.cell.progress import Progress
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
-from shared.messages import Grasp, GraspOptions, SimModel, SimState
+from shared.messages import SCANNED_OBJECT_PREFIX, Grasp, GraspOptions, SimModel, SimState
 from shared.session import AgentRuntime
 
 # The paper's ablations (Table 2: w/o GR, w/o OR, w/o BE; Table 1: w/o SCP).
@@ -39,6 +40,7 @@ ABLATIONS: dict[str, GraspOptions] = {
 K_SWEEP = (3, 4, 5, 6)
 # Scene seed of trial t of the library's object i: --seed + 100·t + i, as bench/bench_oracles.py.
 SEED_STRIDE = 100
+SCANNED_SET = "libero"  # --objects libero: every scanned object the arm reports
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -122,7 +124,9 @@ def _hint(model: SimModel, state: SimState, grasp: Grasp) -> SceneHint:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="oracle-grasp eval", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--objects", default="all", help="'all' or a comma list of library objects (e.g. mug,hammer)")
+    p.add_argument("--objects", default="all",
+                   help="'all' (the bundled library), 'libero' (the scanned library, with the 'objects' extra), or a "
+                        "comma list of objects and object files (e.g. mug,libero:red_coffee_mug,cup.xml)")
     p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object")
     p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
     p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
@@ -178,12 +182,18 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _objects(spec: str, library: list[str]) -> list[str]:
-    if spec == "all":
-        if not library:
-            raise OracleGraspError("the arm did not report its object library; name objects with --objects a,b")
-        return list(library)
+    """The objects ``--objects`` names: ``all`` (the bundled library), ``libero`` (the scanned one, when the arm
+    has it), or a comma list of names and object files (paths, made absolute: the arm agent opens them)."""
+    if spec in ("all", SCANNED_SET):
+        chosen = [n for n in library if n.startswith(SCANNED_OBJECT_PREFIX) == (spec == SCANNED_SET)]
+        if not chosen:
+            hint = "install it with pip install -e '.[objects]'" if spec == SCANNED_SET else "name objects with --objects a,b"
+            raise OracleGraspError(f"the arm reported no objects for --objects {spec}; {hint}")
+        return chosen
     names = [s.strip() for s in spec.split(",") if s.strip()]
-    unknown = [n for n in names if library and n not in library]
+    names = [str(Path(n).resolve()) if n not in library and Path(n).is_file() else n for n in names]
+    unknown = [n for n in names if library and n not in library and not Path(n).is_file()]
     if unknown:
-        raise OracleGraspError(f"unknown objects {unknown}; the library has: {', '.join(library)}")
+        raise OracleGraspError(f"unknown objects {unknown}; the library has: {', '.join(library)}; "
+                               "or give an object file (.xml, .obj, .stl)")
     return names
