@@ -2,13 +2,16 @@
 
 - ``oracle/camera/*/rgbd``: frames go into a :class:`FrameStore` (a small
   ring per camera; never a growing queue), from the Zenoh thread.
-- ``oracle/request/*``: requests are served in arrival order on one worker
-  thread (never in a Zenoh callback; a bounded queue,
-  :mod:`~reasoner_agent.requests`): the first frame of the camera with
-  ``stamp >= not_before``, ORACLE-Grasp with the request's options, then
+- ``oracle/request/*``: the pool (:mod:`~reasoner_agent.pool`) decides with
+  the other reasoners which one serves each request; the ones won here are
+  served in arrival order by ``capacity`` worker threads (never in a Zenoh
+  callback; a bounded queue, :mod:`~reasoner_agent.requests`): the first
+  frame of the camera with ``stamp >= not_before``, ORACLE-Grasp with the
+  request's options, then
 - ``oracle/grasp/{camera}``: the Grasp, and ``oracle/viz/{camera}/grasp``:
   the overlay JPEG. A queryable on ``oracle/grasp/**`` answers the latest
-  grasp of each camera (``complete=False``, so several reasoners all answer).
+  grasp of each camera that this reasoner made and no other reasoner has
+  bettered since (``complete=False``; with a pool, one answer per camera).
 - ``--continuous``: when idle, the latest unseen frame, grasps with
   ``request_id`` "".
 
@@ -34,13 +37,15 @@ from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.method.result import GraspResult
 from reasoner_agent.oracles.base import Oracle, OracleError
 from reasoner_agent.overlay import overlay_jpeg
+from reasoner_agent.pool import PoolConfig, PoolMember
 from reasoner_agent.prompts import Prompts, load_prompts
 from reasoner_agent.requests import Pending, RequestQueue
 from reasoner_agent.scene_hints import SceneHints
 from shared import codec
 from shared.errors import ConfigError, SchemaError
 from shared.images import decode_depth_m, decode_rgb
-from shared.messages import Grasp, GraspRequest, RgbdFrame
+from shared.messages import Grasp, GraspRequest, Header, RgbdFrame, replace
+from shared.pool_messages import ReasonerStatus
 
 OVERLAY_ENCODING = "image/jpeg"
 # What a job makes: the Grasp, and the image and result its overlay is drawn from (None: no overlay).
@@ -64,6 +69,7 @@ class ReasonerConfig:
     overlay_quality: int = 80
     scene_hints: bool = False
     method: MethodConfig = field(default_factory=MethodConfig)
+    pool: PoolConfig = field(default_factory=PoolConfig)
 
     def __post_init__(self) -> None:
         if not 1 <= self.frame_ring <= MAX_RING:
@@ -96,7 +102,12 @@ class ReasonerAgent:
         self._latest_lock = threading.Lock()
         self._seq = 0
         self._seen: dict[str, int] = {}
-        self._worker: threading.Thread | None = None
+        self._count_lock = threading.Lock()  # seq, served, in flight, seen: shared by the workers
+        self._in_flight: dict[int, str] = {}  # worker thread id -> request id
+        self._workers: list[threading.Thread] = []
+        self.pool = PoolMember(rt, config=self.config.pool, serves=self._serves, load=self._load,
+                               accept=lambda req, wall: self.requests.offer("", req, received_wall_ns=wall),
+                               status=self.status)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -105,24 +116,28 @@ class ReasonerAgent:
         # Requests and the queryable first: a client that sees its frames
         # arrive (declared last, on the same session) knows the rest is up.
         cameras = self.config.cameras or ("*",)
-        for cam in cameras:
-            self.rt.subscribe(keys.request(cam), GraspRequest, self.requests.offer)
         self.rt.declare(self.rt.session.declare_queryable(keys.grasp_all(), self._on_query, complete=False))
+        self.rt.declare(self.rt.session.declare_subscriber(keys.grasp("*"), self._on_grasp))
         if self.hints is not None:
             self.hints.start()
         for cam in cameras:
             self.rt.subscribe(keys.camera_rgbd(cam), RgbdFrame, self._on_frame)
-        self._worker = threading.Thread(target=self._work, name="reasoner-worker", daemon=True)
-        self._worker.start()
-        self.log.info("reasoner: oracle %s/%s, cameras %s, %s", self.oracle.name, self.oracle.model,
-                      ",".join(self.config.cameras) or "all", "continuous" if self.config.continuous else "on request")
+        self._workers = [threading.Thread(target=self._work, name=f"reasoner-worker-{i}", daemon=True)
+                         for i in range(self.config.pool.capacity)]
+        for worker in self._workers:
+            worker.start()
+        self.pool.start()
+        self.log.info("reasoner: oracle %s/%s, cameras %s, %s, capacity %d", self.oracle.name, self.oracle.model,
+                      ",".join(self.config.cameras) or "all", "continuous" if self.config.continuous else "on request",
+                      self.config.pool.capacity)
 
     def stop(self, timeout_s: float = 10.0) -> None:
         self.rt.stop.set()
         self.requests.notify()
         self.frames.wake()
-        if self._worker is not None:
-            self._worker.join(timeout_s)
+        for worker in self._workers:
+            worker.join(timeout_s)
+        self.pool.join(timeout_s)
         self.log.info("reasoner: served %d grasps, %d stopped early, %d requests dropped",
                       self.served, self.stopped_early, self.dropped_requests)
 
@@ -130,6 +145,23 @@ class ReasonerAgent:
     def dropped_requests(self) -> int:
         """Requests refused for a full queue (answered failed)."""
         return self.requests.dropped
+
+    def status(self) -> ReasonerStatus:
+        """What this reasoner has in flight and has served (the pool's status queryable)."""
+        with self._count_lock:
+            in_flight, served = sorted(self._in_flight.values()), self.served
+        return ReasonerStatus(header=Header.now(), reasoner=self.rt.ident, capacity=self.config.pool.capacity,
+                              in_flight=in_flight, queued=len(self.requests), served=served, won=self.pool.won,
+                              bids=self.pool.bids, cameras=list(self.config.cameras), oracle=self.oracle.name,
+                              model=self.oracle.model)
+
+    def _serves(self, camera: str) -> bool:
+        return not self.config.cameras or camera in self.config.cameras
+
+    def _load(self) -> int:
+        with self._count_lock:
+            busy = len(self._in_flight)
+        return busy + len(self.requests)
 
     def __enter__(self) -> "ReasonerAgent":
         self.start()
@@ -152,6 +184,15 @@ class ReasonerAgent:
         if self.config.continuous:
             self.requests.notify()
 
+    def _on_grasp(self, sample: zenoh.Sample) -> None:
+        # Another reasoner's newer grasp of a camera: the query answer for it is now theirs.
+        key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        cam = key.rsplit("/", 1)[-1]
+        with self._latest_lock:
+            mine = self._latest.get(cam)
+            if mine is not None and mine[1] != payload:
+                del self._latest[cam]
+
     def _on_query(self, query: zenoh.Query) -> None:
         with self._latest_lock:
             latest = list(self._latest.values())
@@ -167,11 +208,13 @@ class ReasonerAgent:
             item, frame = self._next_job()
             if item is None and frame is None:
                 continue
+            me = threading.get_ident()
             try:
                 if item is not None:
+                    with self._count_lock:
+                        self._in_flight[me] = item.request.request_id
                     out = self._serve(item)
                 else:
-                    self._seen[frame.camera] = frame.header.seq
                     out = self._grasp(frame, request_id="", options=None, timings={}, deadline_ns=0)
             except Exception as exc:  # noqa: BLE001 - a bug in one job must not stop the agent, and is answered
                 self.log.exception("reasoner: job failed")
@@ -182,6 +225,9 @@ class ReasonerAgent:
                 self._publish(*out)
             except zenoh.ZError as exc:
                 self.log.error("reasoner: could not publish grasp %r: %s", out[0].request_id, exc)
+            finally:
+                with self._count_lock:
+                    self._in_flight.pop(me, None)
 
     def _answer_refused(self) -> None:
         while (req := self.requests.pop_refused()) is not None:
@@ -199,15 +245,19 @@ class ReasonerAgent:
                                   timeout_s=1.0)
         if item is not None or self.requests.has_refused():
             return item, None
-        return None, self._unseen()
+        return None, self._unseen(take=True)
 
-    def _unseen(self) -> RgbdFrame | None:
+    def _unseen(self, *, take: bool = False) -> RgbdFrame | None:
+        """The latest frame not run on yet (continuous mode); ``take`` marks it seen, so one worker runs it."""
         if not self.config.continuous:
             return None
-        for cam in self.frames.cameras():
-            frame = self.frames.latest(cam)
-            if frame is not None and self._seen.get(cam) != frame.header.seq:
-                return frame
+        with self._count_lock:
+            for cam in self.frames.cameras():
+                frame = self.frames.latest(cam)
+                if frame is not None and self._seen.get(cam) != frame.header.seq:
+                    if take:
+                        self._seen[cam] = frame.header.seq
+                    return frame
         return None
 
     def _serve(self, item: Pending) -> Outcome:
@@ -275,10 +325,13 @@ class ReasonerAgent:
     def _publish(self, grasp: Grasp, rgb: np.ndarray | None, result: GraspResult | None) -> None:
         cam = grasp.frame.camera
         key = self.rt.keys.grasp(cam)
+        if grasp.request_id:  # the attempt won last: the requester may have asked again meanwhile
+            grasp = replace(grasp, attempt=self.pool.finish(grasp.request_id))
         payload = codec.encode(grasp)
         # Counted before the put: a client that has the grasp sees it counted.
-        self.served += 1
-        self.stopped_early += int(grasp.status == "ok" and grasp.stopped_early)
+        with self._count_lock:
+            self.served += 1
+            self.stopped_early += int(grasp.status == "ok" and grasp.stopped_early)
         with self._latest_lock:
             self._latest[cam] = (key, payload)
         self.rt.put_bytes(key, payload, codec.zenoh_encoding(grasp))
@@ -298,5 +351,6 @@ class ReasonerAgent:
             self.rt.put_bytes(self.rt.keys.viz_grasp(cam), jpeg, OVERLAY_ENCODING, drop=True)
 
     def _next_seq(self) -> int:
-        self._seq += 1
-        return self._seq
+        with self._count_lock:
+            self._seq += 1
+            return self._seq

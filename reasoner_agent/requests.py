@@ -55,8 +55,9 @@ class RequestQueue:
         self._refused: deque[GraspRequest] = deque(maxlen=MAX_REFUSED)
         self._cond = threading.Condition()
 
-    def offer(self, key: str, request: GraspRequest) -> None:
-        """Queue ``request`` (received on ``key``), or hold it as refused when the queue is full."""
+    def offer(self, key: str, request: GraspRequest, *, received_wall_ns: int | None = None) -> None:
+        """Queue ``request`` (received on ``key`` at ``received_wall_ns``, default now), or hold it as refused
+        when the queue is full."""
         with self._cond:
             if len(self._pending) >= self.max_pending:
                 self.dropped += 1
@@ -65,8 +66,13 @@ class RequestQueue:
                 self._refused.append(request)
             else:
                 self._pending.append(Pending(request=request, received_s=time.monotonic(),
-                                             deadline_ns=local_deadline_ns(request, received_wall_ns=time.time_ns())))
+                                             deadline_ns=local_deadline_ns(
+                    request, received_wall_ns=received_wall_ns or time.time_ns())))
             self._cond.notify_all()
+
+    def __len__(self) -> int:
+        with self._cond:
+            return len(self._pending)
 
     def notify(self) -> None:
         with self._cond:

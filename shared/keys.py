@@ -67,6 +67,18 @@ class Keys:
     def alive(self, role: str = "*", ident: str = "*") -> str:
         return f"{self.prefix}/alive/{_segment(role, 'role')}/{_segment(ident, 'agent id')}"
 
+    def pool_bid(self, camera: str = "*") -> str:
+        return f"{self.prefix}/pool/bid/{_segment(camera, 'camera')}"
+
+    def pool_claim(self, camera: str = "*") -> str:
+        return f"{self.prefix}/pool/claim/{_segment(camera, 'camera')}"
+
+    def pool_member(self, reasoner: str = "*") -> str:
+        return f"{self.prefix}/pool/member/{_segment(reasoner, 'reasoner')}"
+
+    def pool_status(self, reasoner: str = "*") -> str:
+        return f"{self.prefix}/pool/status/{_segment(reasoner, 'reasoner')}"
+
     def everything(self) -> str:
         return f"{self.prefix}/**"
 

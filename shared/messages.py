@@ -164,6 +164,7 @@ class GraspRequest:
     not_before_ns: int = 0  # world time: the first frame with stamp >= this is used
     deadline_wall_ns: int = 0  # 0 = none
     options: GraspOptions | None = None
+    attempt: int = 0  # a requester asking again (its reasoner went away) counts up; the Grasp echoes it
 
     def __post_init__(self) -> None:
         _require(bool(self.request_id), "request_id", "a non-empty id")
@@ -203,6 +204,7 @@ class Grasp:
 
     header: Header
     request_id: str = ""  # "" in continuous mode
+    attempt: int = 0  # the request's attempt this grasp answers
     frame: FrameRef
     status: str = "ok"
     error: str = ""

@@ -38,7 +38,10 @@ class Inbox:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise TimeoutError("no matching sample in time")
-            item = self._q.get(timeout=left)
+            try:
+                item = self._q.get(timeout=left)
+            except queue.Empty:
+                raise TimeoutError("no matching sample in time") from None
             if predicate(*item):
                 return item
 
