@@ -9,7 +9,8 @@ so a late tick or a short stall under load does not lower the rate. A
 ``stop`` command halts motion at once from the callback thread through
 :class:`Halt`; commands received before a stop are dropped, those after it run.
 
-Keys (see ``shared.keys``): in ``arm/{arm}/command``, ``grasp/{camera}``;
+Keys (see ``shared.keys``): in ``arm/{arm}/command``, ``grasp/{camera}``, ``pool/claim/*`` and the
+tokens ``pool/member/*`` (to ask again when the serving reasoner goes);
 out ``arm/{arm}/state|trajectory|result``, ``request/{camera}``,
 ``sim/{world}/state``; queryable ``sim/{world}/model``.
 """
@@ -29,6 +30,7 @@ from arm_agent.rate import RateTimer
 from shared import codec
 from shared.errors import ConfigError
 from shared.messages import ArmCommand, Grasp
+from shared.requester import RequestWatch
 from shared.session import AgentRuntime
 
 
@@ -103,6 +105,7 @@ class ArmAgent:
         self._thread: threading.Thread | None = None
         self._seq = {"sim": 0, "arm": 0}
         self._timers = {"sim": RateTimer(self.config.sim_rate_hz), "arm": RateTimer(self.config.idle_arm_rate_hz)}
+        self.watch: RequestWatch | None = None  # declared by start()
         self.cycle = PickCycle(self)
 
     # ---------------------------------------------------------------- lifecycle
@@ -111,6 +114,7 @@ class ArmAgent:
         rt, cfg = self.rt, self.config
         rt.subscribe(self.keys.arm_command(cfg.arm), ArmCommand, self._on_command)
         rt.subscribe(self.keys.grasp("*"), Grasp, self._on_grasp)
+        self.watch = RequestWatch(rt)
         rt.declare(rt.session.declare_queryable(self.keys.sim_model(cfg.world), self._on_model_query, complete=False))
         self._put_model()
         self._thread = threading.Thread(target=self._loop, name="arm-sim", daemon=True)

@@ -4,7 +4,9 @@
    time then, and SimState is published at once so a frame of the settled
    scene can be rendered.
 2. A ``GraspRequest`` goes to ``request/{camera}`` with a deadline
-   (``grasp_timeout_s`` on the wall clock).
+   (``grasp_timeout_s`` on the wall clock). While waiting, the request is
+   asked again (same id and deadline, the next attempt) when the reasoner
+   serving it leaves the pool (:class:`shared.requester.RequestWatch`).
 3. Grasps are drained from the agent's queue while the sim idles: the one
    with the request's id is checked (:func:`arm_agent.safety.vet`) and
    planned; others are refused with a result of their own (another request,
@@ -75,13 +77,18 @@ class PickCycle:
                              deadline_wall_ns=time.time_ns() + int(agent.config.grasp_timeout_s * 1e9))
         self._remember(expect)
         agent.publish_state("picking", force=True)
-        agent.rt.put(agent.keys.request(cmd.camera), GraspRequest(
+        request = GraspRequest(
             header=Header.now(stamp_ns=cell.sim.time_ns), request_id=request_id, camera=cmd.camera,
-            not_before_ns=expect.not_before_ns, deadline_wall_ns=expect.deadline_wall_ns, options=cmd.options))
+            not_before_ns=expect.not_before_ns, deadline_wall_ns=expect.deadline_wall_ns, options=cmd.options)
+        agent.watch.begin(request)
+        agent.rt.put(agent.keys.request(cmd.camera), request)
         agent.rt.log.info("pick %s: asked %s for a grasp (not before %d ns)", request_id, cmd.camera,
                           expect.not_before_ns)
         asked = time.perf_counter()
-        got = self._await(expect, halted)
+        try:
+            got = self._await(expect, halted)
+        finally:
+            agent.watch.end()
         timings = {"observe": asked - started, "wait_grasp": time.perf_counter() - asked}
         if got is None:
             if halted.is_set():
@@ -114,12 +121,20 @@ class PickCycle:
         agent = self.agent
         while not halted.is_set() and time.time_ns() < expect.deadline_wall_ns:
             agent.idle_tick("picking")
+            self._ask_again_if_due()
             while not agent.grasps.empty():
                 arrived, grasp = agent.grasps.get_nowait()
                 if grasp.request_id == expect.request_id:
                     return arrived, grasp
                 self._stray(grasp, arrived, waiting_for=expect.request_id)
         return None
+
+    def _ask_again_if_due(self) -> None:
+        due = self.agent.watch.due()
+        if due is not None:
+            request, why = due
+            self.agent.rt.log.warning("pick %s: asking again (attempt %d): %s", request.request_id, request.attempt, why)
+            self.agent.rt.put(self.agent.keys.request(request.camera), request)
 
     def _execute(self, grasp: Grasp, expect: Expectation, arrived: int, halted: "HaltToken", *, camera: str,
                  timings: dict[str, float], started: float) -> PickResult:

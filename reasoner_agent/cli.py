@@ -22,6 +22,9 @@ examples:
 
 keys: frames oracle/camera/*/rgbd, requests oracle/request/*, grasps oracle/grasp/{camera}
 (query oracle/grasp/** for the latest of each camera), overlays oracle/viz/{camera}/grasp (JPEG).
+Several reasoners on one bus form a pool: each request is served by one of them (bids on
+oracle/pool/bid/*, claims on oracle/pool/claim/*, tokens oracle/pool/member/*); see
+`oracle-grasp pool status`.
 """ + KEY_HELP
 
 
@@ -36,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also run on the latest frame whenever idle (grasps with request_id \"\")")
     m.add_argument("--frame-wait", type=float, default=10.0, metavar="S",
                    help="seconds a request waits for its frame (default 10; a sooner deadline wins)")
+    m.add_argument("--capacity", type=int, default=1, metavar="N",
+                   help="requests served at once (default 1): what the LMM server sustains; the pool of reasoners "
+                        "on the bus sends each request to one of them, preferring the one with the most room")
     m.add_argument("--no-overlay", action="store_true", help="do not publish overlay JPEGs")
     m.add_argument("--ident", help="agent id in oracle/alive/reasoner/ID (default: host-pid)")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v debug)")
@@ -58,12 +64,14 @@ def _run(args: argparse.Namespace) -> int:
     from reasoner_agent.agent import ReasonerAgent, ReasonerConfig
     from reasoner_agent.method.config import MethodConfig
     from reasoner_agent.oracles import make_oracle
+    from reasoner_agent.pool import PoolConfig
     from reasoner_agent.prompts import load_prompts
 
     cameras = tuple(c.strip() for c in (args.cameras or "").split(",") if c.strip())
     config = ReasonerConfig(cameras=cameras, continuous=args.continuous, frame_wait_s=args.frame_wait,
                             overlay=not args.no_overlay, scene_hints=args.oracle == "annotation",
-                            method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight))
+                            method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight),
+                            pool=PoolConfig(capacity=args.capacity))
     prompts = load_prompts(args.prompts)
     settings = settings_from_args(args)
     oracle = make_oracle(args.oracle, **oracle_options(args))

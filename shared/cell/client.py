@@ -18,6 +18,7 @@ from shared.errors import OracleGraspError
 from shared.messages import (
     ArmCommand, ArmState, Grasp, GraspOptions, GraspRequest, Header, PickResult, SimModel, SimState,
 )
+from shared.requester import RequestWatch
 from shared.session import AgentRuntime
 
 
@@ -34,6 +35,7 @@ class Scene:
 
 
 WATCH_PERIOD_S = 0.5
+ASK_AGAIN_PERIOD_S = 0.05
 
 
 class _Mailbox:
@@ -86,6 +88,7 @@ class CellClient:
         rt.subscribe(k.grasp(camera), Grasp, self.grasps.put)
         rt.subscribe(k.sim_state(world), SimState, self.states.put)
         rt.subscribe(k.arm_state(arm), ArmState, self.arm_states.put)
+        self.watch = RequestWatch(rt)
         self._viz: bytes | None = None
         rt.declare(rt.session.declare_subscriber(k.viz_grasp(camera), self._on_viz))
 
@@ -128,14 +131,30 @@ class CellClient:
             grasp = None  # the request timed out before any grasp came
         return result, grasp
 
-    def request_grasp(self, *, options: GraspOptions | None = None, timeout_s: float = 120.0) -> Grasp:
-        """Ask the reasoner directly (no motion): a grasp on a frame taken now or later."""
+    def request_grasp(self, *, options: GraspOptions | None = None, timeout_s: float = 120.0,
+                      not_before_ns: int | None = None, request_id: str = "") -> Grasp:
+        """Ask the reasoner directly (no motion): a grasp on a frame taken now or later (or from
+        ``not_before_ns`` on, in world time). Asked again when the reasoner serving it goes."""
         state = self.states.latest()
-        not_before = state.header.stamp_ns if state is not None else 0
-        request_id = f"eval-{uuid.uuid4().hex[:8]}"
-        self.rt.put(self.rt.keys.request(self.camera), GraspRequest(
-            header=Header.now(), request_id=request_id, camera=self.camera, not_before_ns=not_before, options=options))
-        return self.grasps.wait(lambda g: g.request_id == request_id, timeout_s, f"Grasp for {request_id}")
+        not_before = not_before_ns if not_before_ns is not None else (state.header.stamp_ns if state is not None else 0)
+        request_id = request_id or f"eval-{uuid.uuid4().hex[:8]}"
+        request = GraspRequest(header=Header.now(), request_id=request_id, camera=self.camera,
+                               not_before_ns=not_before, options=options,
+                               deadline_wall_ns=time.time_ns() + int(timeout_s * 1e9))
+        self.watch.begin(request)
+        self.rt.put(self.rt.keys.request(self.camera), request)
+        deadline = time.monotonic() + timeout_s
+        try:
+            while True:  # short waits: the request is asked again as soon as its reasoner goes
+                try:
+                    return self.grasps.wait(lambda g: g.request_id == request_id, ASK_AGAIN_PERIOD_S, "grasp")
+                except StepTimeout:
+                    if time.monotonic() > deadline:
+                        raise StepTimeout(f"no Grasp for {request_id} within {timeout_s:.0f} s") from None
+                if (due := self.watch.due()) is not None:
+                    self.rt.put(self.rt.keys.request(self.camera), due[0])
+        finally:
+            self.watch.end()
 
     def latest_state(self, *, timeout_s: float = 10.0) -> SimState:
         """The newest SimState, waiting for a first one if none came yet."""

@@ -8,6 +8,7 @@ from shared.messages import (
     ArmCommand, ArmState, FrameRef, Grasp, GraspAnnotation, GraspOptions, GraspRequest, Header, Image, Intrinsics,
     Pick, PickResult, Pose, RgbdFrame, SimModel, SimState, Trajectory,
 )
+from shared.pool_messages import GraspClaim, PoolBid, ReasonerStatus
 
 EDGE_HEADER = Header(seq=2**63 - 1, stamp_ns=0, wall_ns=1_765_000_000_000_000_000)
 INTR = Intrinsics(fx=579.4, fy=579.4, cx=319.5, cy=239.5)
@@ -54,6 +55,12 @@ def all_messages() -> list:
                    options=GraspOptions(orientation_refinement=False)),
         SimState(header=Header(stamp_ns=10**9), world="cell", model_id="m-1", qpos=np.arange(16.0),
                  qvel=np.zeros(15)),
+        PoolBid(header=Header.now(), request_id="r-1", attempt=2, request_wall_ns=2**62, camera="overhead",
+                reasoner="gpu-3", capacity=4, in_flight=3, pending=["r-0#0", "r-9#1"], serving=True),
+        PoolBid(header=Header(), request_id="r-1", camera="c", reasoner="r", declined=True),
+        GraspClaim(header=Header.now(), request_id="r-1", attempt=1, camera="overhead", reasoner="gpu-3"),
+        ReasonerStatus(header=Header.now(), reasoner="gpu-3", capacity=4, in_flight=["r-1", "r-2"], queued=1,
+                       served=10, won=12, bids=30, cameras=["overhead"], oracle="openai", model="llama"),
         SimModel(header=Header(), world="cell", model_id="m-1", mjcf="<mujoco/>", assets={"tex.png": b"\x89PNG"},
                  cameras=["overhead", "hand"], object_name="mug", object_body="object",
                  annotations=[GraspAnnotation(center=(0.05, 0.0, 0.04), axis=(0.0, 0.0, 1.0), width_m=0.02,
