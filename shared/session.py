@@ -40,16 +40,17 @@ CELL_RETRY = {"period_init_ms": 100, "period_max_ms": 250, "period_increase_fact
 class ZenohSettings:
     """How an agent joins the bus. ``connect``/``listen`` are Zenoh endpoints
     (``tcp/127.0.0.1:7447``); ``config_file`` is a Zenoh JSON5 config applied
-    first, the flags override it."""
+    first; a flag overrides it only when given (``mode`` None: the file's mode,
+    else peer)."""
 
-    mode: str = "peer"
+    mode: str | None = None
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     config_file: str | None = None
     prefix: str = DEFAULT_PREFIX
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
+        if self.mode is not None and self.mode not in MODES:
             raise ConfigError(f"--mode {self.mode!r}: expected one of {list(MODES)}")
         for ep in (*self.connect, *self.listen):
             proto, sep, addr = ep.partition("/")
@@ -68,13 +69,14 @@ class ZenohSettings:
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     """The shared Zenoh flags of every agent."""
     g = parser.add_argument_group("zenoh")
-    g.add_argument("--mode", choices=MODES, default="peer", help="Zenoh mode (default: peer; client needs --connect)")
+    g.add_argument("--mode", choices=MODES, default=None,
+                   help="Zenoh mode (default: the --config file's, else peer; client needs --connect)")
     g.add_argument("--connect", "-e", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable); turns multicast scouting off")
     g.add_argument("--listen", "-l", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
     g.add_argument("--config", dest="zenoh_config", metavar="FILE.json5",
-                   help="Zenoh config file (JSON5); the flags above override it (see deploy/)")
+                   help="Zenoh config file (JSON5); a flag given overrides it, one not given leaves it (see deploy/)")
     g.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"key expression prefix of the cell (default: {DEFAULT_PREFIX})")
 
 
@@ -97,7 +99,8 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
             raise ConfigError(f"--config {settings.config_file}: {exc}") from exc
     else:
         conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps(settings.mode))
+    if settings.mode is not None or not settings.config_file:
+        conf.insert_json5("mode", json.dumps(settings.mode or "peer"))
     if settings.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
     if settings.listen:
@@ -106,12 +109,23 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
         # Explicit endpoints mean a planned deployment: multicast scouting would
         # only add surprise peers (and is blocked on many cell networks anyway).
         conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("connect/retry", json.dumps(CELL_RETRY))
-    if settings.mode == "client":
+    if _unset(conf, "connect/retry"):  # a file's own retry settings are kept
+        conf.insert_json5("connect/retry", json.dumps(CELL_RETRY))
+    if config_mode(conf) == "client" and _unset(conf, "connect/timeout_ms"):
         # Short attempts, retried by open_session, so that a client started
         # before its router waits for it and still answers Ctrl-C.
         conf.insert_json5("connect/timeout_ms", str(CLIENT_ATTEMPT_MS))
     return conf
+
+
+def config_mode(conf: zenoh.Config) -> str:
+    """The mode a config opens in (Zenoh's own default: peer)."""
+    mode = json.loads(conf.get_json("mode"))
+    return mode if isinstance(mode, str) else "peer"
+
+
+def _unset(conf: zenoh.Config, path: str) -> bool:
+    return json.loads(conf.get_json(path)) is None
 
 
 def open_session(settings: ZenohSettings, *, stop: threading.Event | None = None,
@@ -120,17 +134,19 @@ def open_session(settings: ZenohSettings, *, stop: threading.Event | None = None
     log = log or logging.getLogger("oracle.session")
     attempt = 0
     while True:
+        conf = build_config(settings)
         try:
-            return zenoh.open(build_config(settings))
+            return zenoh.open(conf)
         except zenoh.ZError as exc:
             attempt += 1
-            if settings.mode != "client" or stop is None:
-                raise ConfigError(f"cannot open a Zenoh session ({settings.mode}, connect={list(settings.connect)}, "
+            if config_mode(conf) != "client" or stop is None:
+                raise ConfigError(f"cannot open a Zenoh session ({config_mode(conf)}, connect={list(settings.connect)}, "
                                   f"listen={list(settings.listen)}): {exc}") from exc
+            where = ", ".join(settings.connect) or f"the endpoints of {settings.config_file}"
             if attempt == 1:
-                log.warning("waiting for a router at %s (start one with: oracle-grasp router)", ", ".join(settings.connect))
+                log.warning("waiting for a router at %s (start one with: oracle-grasp router): %s", where, exc)
             if stop.wait(0.1):
-                raise ConfigError(f"stopped while waiting for a router at {', '.join(settings.connect)}") from exc
+                raise ConfigError(f"stopped while waiting for a router at {where}") from exc
 
 
 class AgentRuntime:
@@ -162,10 +178,12 @@ class AgentRuntime:
             self.session = self._given_session or open_session(self.settings, stop=self.stop, log=self.log)
             # Tracked like every entity: a borrowed session outlives us, our token must not.
             self.declare(self.session.liveliness().declare_token(self.keys.alive(self.role, self.ident)))
+            self.declare(self.session.info.declare_transport_events_listener(self._on_transport, history=False))
         except BaseException:
             self._close()
             raise
-        self.log.info("%s %s on the bus (mode %s, zid %s)", self.role, self.ident, self.settings.mode, self.session.zid())
+        self.log.info("%s %s on the bus (mode %s, zid %s)", self.role, self.ident,
+                      config_mode(build_config(self.settings)), self.session.zid())
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -221,6 +239,15 @@ class AgentRuntime:
         return self.stop.wait(timeout_s)
 
     # ------------------------------------------------------------------ lifecycle
+
+    def _on_transport(self, event: Any) -> None:
+        """Log each session with a router or peer lost and (re)gained: what an operator needs after a link
+        or router outage (samples sent meanwhile are lost; declarations come back by themselves)."""
+        peer = f"{event.transport.whatami} {event.transport.zid}"
+        if event.kind == zenoh.SampleKind.DELETE:
+            self.log.warning("%s %s: lost the session with %s; reconnecting", self.role, self.ident, peer)
+        else:
+            self.log.info("%s %s: session with %s up", self.role, self.ident, peer)
 
     def _install_signals(self) -> None:
         if not self._handle_signals or threading.current_thread() is not threading.main_thread():

@@ -1,10 +1,10 @@
-"""The deploy/ configs load, and authentication + access control really work
-on a loopback router (a denied put is dropped silently at the router)."""
+"""The deploy/ configs load, the PKI and logins are made as documented, and user/password + access control
+really work on a loopback router (a denied put is dropped silently at the router)."""
 
 from __future__ import annotations
 
+import stat
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,8 +14,9 @@ from shared.errors import ConfigError
 from shared.session import ZenohSettings, build_config, open_session
 from tests.conftest import REPO, free_port
 from tests.helpers.inbox import Inbox
+from tests.test_acl import KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router
 
-CONFIGS = sorted((REPO / "deploy").glob("*.json5"))
+CONFIGS = sorted(p for p in (REPO / "deploy").glob("*.json5") if p.name != "acl.json5")
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.name for p in CONFIGS])
@@ -23,48 +24,64 @@ def test_config_loads(path):
     build_config(ZenohSettings(mode="client", connect=("tcp/127.0.0.1:1",), config_file=str(path)))
 
 
-def user_config(tmp_path: Path, user: str, password: str) -> str:
-    path = tmp_path / f"{user}.json5"
-    path.write_text('{ transport: { auth: { usrpwd: { user: "%s", password: "%s" } } } }' % (user, password))
-    return str(path)
+def test_the_acl_is_default_deny_and_names_every_role():
+    conf = zenoh.Config()
+    conf.insert_json5("access_control", (REPO / "deploy" / "acl.json5").read_text())
+    import json
+
+    acl = json.loads(conf.get_json("access_control"))
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    assert {p["id"] for p in acl["policies"]} == set(ROLES)
+    assert not any("delete" in r["messages"] for r in acl["rules"])
 
 
-def test_usrpwd_and_access_control(tmp_path):
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = subprocess.Popen([sys.executable, "-m", "shared.cli", "router", "--config", "deploy/router-acl.json5",
-                               "--listen", endpoint], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+@pytest.fixture(scope="module")
+def pki_with_logins(tmp_path_factory) -> Path:
+    out = make_pki(tmp_path_factory.mktemp("pki"), "localhost", "127.0.0.1")
+    subprocess.run(["bash", str(REPO / "deploy" / "make-logins.sh"), str(out), "127.0.0.1"], check=True,
+                   capture_output=True, timeout=60)
+    return out
+
+
+def test_keys_and_passwords_are_private_and_the_ca_is_made_once(pki_with_logins):
+    out = pki_with_logins
+    secret = [*out.glob("*-key.pem"), out / "credentials.txt", *out.glob("*-login.json5")]
+    assert len(secret) == 2 * len(ROLES) + 3
+    assert all(stat.S_IMODE(p.stat().st_mode) == 0o600 for p in secret)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o700
+    ca = (out / "ca.pem").read_bytes()
+    subprocess.run(["bash", str(REPO / "deploy" / "make-certs.sh"), str(out), "localhost", "127.0.0.1"], check=True,
+                   capture_output=True, timeout=120)
+    assert (out / "ca.pem").read_bytes() == ca  # a second run keeps the CA
+    text = subprocess.run(["openssl", "x509", "-in", str(out / "router.pem"), "-noout", "-text"],
+                          capture_output=True, text=True, check=True).stdout
+    assert "DNS:localhost" in text and "IP Address:127.0.0.1" in text
+
+
+def test_the_default_passwords_are_gone():
+    assert not (REPO / "deploy" / "credentials.txt").exists()
+    assert "certs/" in (REPO / ".gitignore").read_text()
+
+
+def test_usrpwd_and_access_control(pki_with_logins, tmp_path):
+    out = pki_with_logins
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    router = start_secured_router(out, endpoint, config="router-logins.json5")
     try:
-        assert router.stdout.readline().startswith("router ready")
-
-        def session(user: str, password: str) -> zenoh.Session:
+        def session(role: str, config: Path | None = None) -> zenoh.Session:
             return open_session(ZenohSettings(mode="client", connect=(endpoint,),
-                                              config_file=user_config(tmp_path, user, password)))
+                                              config_file=str(config or out / f"{role}-login.json5")))
 
+        wrong = tmp_path / "wrong.json5"
+        wrong.write_text((out / "camera-login.json5").read_text().replace('password: "', 'password: "x'))
         with pytest.raises(ConfigError):
-            session("camera", "wrong")
-        with session("camera", "change-me-camera") as camera, session("reasoner", "change-me-reasoner") as reasoner, \
-                session("operator", "change-me-operator") as operator:
-            inbox = Inbox(operator, "oracle/camera/**")
-            # The reasoner's frame is denied; the camera's goes through. Keep putting until the
-            # allowed one arrives so the subscription has propagated, then check nothing else came.
-            for i in range(100):
-                reasoner.put("oracle/camera/overhead/rgbd", b"forged")
-                camera.put("oracle/camera/overhead/rgbd", b"real")
-                try:
-                    key, payload, _ = inbox.get(timeout_s=0.1)
-                    break
-                except Exception:
-                    continue
-            else:
-                raise AssertionError("the camera's frame never arrived")
-            assert payload == b"real"
-            reasoner.put("oracle/camera/overhead/rgbd", b"forged")
-            camera.put("oracle/camera/overhead/rgbd", b"last")
-            seen = []
-            while not seen or seen[-1] != b"last":
-                seen.append(inbox.get(timeout_s=5)[1])
-            assert b"forged" not in seen
+            session("camera", wrong)
+        with session("camera") as camera, session("operator") as operator, session("recorder") as recorder:
+            inbox = Inbox(recorder, KEYS.arm_command("panda"))
+            seen = only_allowed_arrive(inbox, lambda p: operator.put(KEYS.arm_command("panda"), p),
+                                       lambda p: camera.put(KEYS.arm_command("panda"), p))
             inbox.close()
+        assert b"forged" not in seen
     finally:
         router.terminate()
-        router.wait(5)
+        router.wait(10)

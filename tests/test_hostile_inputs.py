@@ -73,7 +73,7 @@ def test_the_reasoner_serves_on_after_a_request_with_no_camera(client_settings, 
         client_session.put(KEYS.request("overhead"), body_of(request_msg("bad"), camera=""))
         put(client_session, KEYS.request("overhead"), request_msg("good"))
         _, grasp, _ = grasps.wait_for(lambda k, g, _: g.request_id == "good", timeout_s=20)
-        assert agent._worker.is_alive() and agent.rt.malformed.total() == 1
+        assert all(w.is_alive() for w in agent._workers) and agent.rt.malformed.total() == 1
     assert grasp.status == "ok"
 
 

@@ -1,0 +1,158 @@
+"""Least privilege by identity on a real mutual-TLS router on loopback (deploy/make-certs.sh, deploy/acl.json5):
+each role can do what its job needs and nothing else; a denied message is dropped at the router."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from shared.keys import Keys
+from shared.session import ZenohSettings, open_session
+from tests.conftest import REPO, free_port
+from tests.helpers.inbox import Inbox
+
+KEYS = Keys()
+ROLES = ("camera", "reasoner", "arm", "operator", "recorder", "viewer")
+
+
+def make_pki(out: Path, *names: str) -> Path:
+    subprocess.run(["bash", str(REPO / "deploy" / "make-certs.sh"), str(out), *names], check=True,
+                   capture_output=True, text=True, timeout=120)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory) -> Path:
+    return make_pki(tmp_path_factory.mktemp("pki"), "localhost", "127.0.0.1")
+
+
+def start_secured_router(pki: Path, endpoint: str, *, config: str = "router.json5") -> subprocess.Popen:
+    router = subprocess.Popen([sys.executable, "-m", "shared.cli", "router", "--config", str(pki / config),
+                               "--listen", endpoint], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = router.stdout.readline()
+    if not line.startswith("router ready"):
+        router.kill()
+        raise RuntimeError(f"the router did not start: {line!r} {router.stderr.read()}")
+    return router
+
+
+@pytest.fixture(scope="module")
+def secured(pki):
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    router = start_secured_router(pki, endpoint)
+    sessions = {role: open_session(ZenohSettings(connect=(endpoint,), config_file=str(pki / f"{role}.json5")))
+                for role in ROLES}
+    yield {**sessions, "endpoint": endpoint}
+    for s in sessions.values():
+        s.close()
+    router.terminate()
+    router.wait(10)
+
+
+def only_allowed_arrive(inbox: Inbox, allowed, denied) -> list[bytes]:
+    """Put the denied sample and then the allowed one until the allowed one arrives (routes propagate), then
+    once more; returns every payload seen. A denied put is dropped silently, so order is the only witness."""
+    seen: list[bytes] = []
+    for attempt in range(100):
+        denied(b"forged")
+        allowed(b"real")
+        try:
+            seen.append(inbox.get(timeout_s=0.1)[1])
+            break
+        except Exception:  # queue.Empty: not routed yet
+            continue
+    else:
+        raise AssertionError("the allowed sample never arrived")
+    denied(b"forged")
+    allowed(b"last")
+    while seen[-1] != b"last":
+        seen.append(inbox.get(timeout_s=5)[1])
+    return seen
+
+
+@pytest.mark.parametrize("key, allowed_role", [
+    (KEYS.arm_command("panda"), "operator"),
+    (KEYS.grasp("overhead"), "reasoner"),
+    (KEYS.request("overhead"), "arm"),
+    (KEYS.sim_state("cell"), "arm"),
+])
+def test_the_camera_cannot_put_what_moves_the_arm(secured, key, allowed_role) -> None:
+    inbox = Inbox(secured["recorder"], key)
+    try:
+        seen = only_allowed_arrive(inbox, lambda p: secured[allowed_role].put(key, p),
+                                   lambda p: secured["camera"].put(key, p))
+    finally:
+        inbox.close()
+    assert b"forged" not in seen
+
+
+@pytest.mark.parametrize("intruder", ["reasoner", "operator", "recorder", "viewer"])
+def test_only_the_camera_puts_frames_and_readers_put_nothing(secured, intruder) -> None:
+    key = KEYS.camera_rgbd("overhead")
+    # Another session listens: a session's own puts reach its own subscribers without the router.
+    inbox = Inbox(secured["recorder" if intruder != "recorder" else "viewer"], key)
+    try:
+        seen = only_allowed_arrive(inbox, lambda p: secured["camera"].put(key, p),
+                                   lambda p: secured[intruder].put(key, p))
+    finally:
+        inbox.close()
+    assert b"forged" not in seen
+
+
+def test_only_the_arm_answers_the_model_query(secured) -> None:
+    key = KEYS.sim_model("cell")
+    queryables = [secured[role].declare_queryable(key, lambda q, r=role: q.reply(key, r.encode()), complete=False)
+                  for role in ("camera", "arm")]
+    try:
+        answers: set[bytes] = set()
+        for _ in range(50):  # until the arm's queryable is routed
+            answers = {r.ok.payload.to_bytes() for r in secured["reasoner"].get(key, timeout=2.0) if r.ok is not None}
+            if b"arm" in answers:
+                break
+        assert answers == {b"arm"}
+    finally:
+        for q in queryables:
+            q.undeclare()
+
+
+def test_the_camera_cannot_pass_for_the_arm_nor_read_commands(secured) -> None:
+    fake = secured["camera"].liveliness().declare_token(KEYS.alive("arm", "fake"))
+    real = secured["arm"].liveliness().declare_token(KEYS.alive("arm", "panda"))
+    spy = Inbox(secured["camera"], KEYS.arm_command("*"))
+    arm = Inbox(secured["arm"], KEYS.arm_command("*"))
+    try:
+        tokens = Inbox(secured["operator"], KEYS.alive("arm", "*"), liveliness=True)
+        assert tokens.get(timeout_s=10)[0] == KEYS.alive("arm", "panda")
+        only_allowed_arrive(arm, lambda p: secured["operator"].put(KEYS.arm_command("panda"), p), lambda p: None)
+        with pytest.raises(Exception):
+            tokens.get(timeout_s=0.5)  # the camera's "arm" token never showed
+        with pytest.raises(Exception):
+            spy.get(timeout_s=0.5)  # nor did the commands reach the camera
+        tokens.close()
+    finally:
+        for x in (spy, arm):
+            x.close()
+        fake.undeclare()
+        real.undeclare()
+
+
+def test_no_one_deletes(secured) -> None:
+    key = KEYS.camera_rgbd("overhead")
+    inbox = Inbox(secured["recorder"], key)
+    try:
+        seen = only_allowed_arrive(inbox, lambda p: secured["camera"].put(key, p), lambda p: secured["camera"].delete(key))
+    finally:
+        inbox.close()
+    assert all(p in (b"real", b"last") for p in seen)
+
+
+def test_a_certificate_from_another_ca_is_refused(secured, tmp_path) -> None:
+    other = make_pki(tmp_path / "other", "localhost", "127.0.0.1")
+    endpoint = secured["endpoint"]
+    with pytest.raises(Exception, match="[Cc]onnect|session"):
+        open_session(ZenohSettings(mode="client", connect=(endpoint,), config_file=str(other / "camera.json5")))
