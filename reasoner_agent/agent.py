@@ -28,23 +28,20 @@ import numpy as np
 import zenoh
 
 from reasoner_agent.frames import DEFAULT_RING, MAX_RING, FrameStore
-from reasoner_agent.grasp_wire import failed_grasp, grasp_message
+from reasoner_agent.grasp_wire import failed_grasp
 from reasoner_agent.method.config import MethodConfig
-from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.method.result import GraspResult
-from reasoner_agent.oracles.base import Oracle, OracleError
+from reasoner_agent.oracles.base import Oracle
 from reasoner_agent.overlay import overlay_jpeg
 from reasoner_agent.prompts import Prompts, load_prompts
+from reasoner_agent.reasoning import Method, Outcome, reason_on_frame
 from reasoner_agent.requests import Pending, RequestQueue
 from reasoner_agent.scene_hints import SceneHints
 from shared import codec
-from shared.errors import ConfigError, SchemaError
-from shared.images import decode_depth_m, decode_rgb
-from shared.messages import Grasp, GraspRequest, RgbdFrame
+from shared.errors import ConfigError
+from shared.messages import Grasp, GraspRequest, RgbdFrame, replace
 
 OVERLAY_ENCODING = "image/jpeg"
-# What a job makes: the Grasp, and the image and result its overlay is drawn from (None: no overlay).
-Outcome = tuple[Grasp, "np.ndarray | None", "GraspResult | None"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -86,6 +83,7 @@ class ReasonerAgent:
         self.rt, self.oracle = rt, oracle
         self.config = config or ReasonerConfig()
         self.prompts = prompts or load_prompts()
+        self.method = Method(oracle=oracle, prompts=self.prompts, config=self.config.method)
         self.frames = FrameStore(ring=self.config.frame_ring)
         self.hints = SceneHints(rt) if self.config.scene_hints else None
         self.log = rt.log
@@ -235,34 +233,20 @@ class ReasonerAgent:
     def _grasp(self, frame: RgbdFrame, *, request_id: str, options, timings: dict[str, float],
                deadline_ns: int) -> Outcome:
         """(Grasp, rgb, result) for one frame; result None when the method did not run."""
-        t0 = time.monotonic()
-        try:
-            rgb = decode_rgb(frame.rgb)
-            depth = decode_depth_m(frame.depth) if frame.depth is not None else None
-        except SchemaError as exc:
-            return self._failed(frame, request_id, f"frame {frame.header.seq} does not decode: {exc}", timings), None, None
-        timings = {**timings, "decode": time.monotonic() - t0}
-        hint, no_hint = None, ""
-        if self.hints is not None:
-            t0 = time.monotonic()
-            hint, no_hint = self.hints.hint_for(frame)  # may wait for the world's state and model
-            timings["hint"] = time.monotonic() - t0
-            if hint is None:
-                self.log.warning("reasoner: no scene hint for frame %d of %s: %s", frame.header.seq, frame.camera, no_hint)
-        try:
-            result = predict_grasp(rgb, oracle=self.oracle, depth=depth, intrinsics=frame.intrinsics,
-                                   options=options, config=self.config.method, prompts=self.prompts, hint=hint)
-        except OracleError as exc:
-            why = f"oracle {self.oracle.name} ({self.oracle.model}) could not answer: {exc}"
-            if no_hint:
-                why += f" (no scene hint: {no_hint})"
-            return self._failed(frame, request_id, why, timings), rgb, None
-        late = ""
-        if deadline_ns and time.time_ns() > deadline_ns:
+        hints = self._hint_for if self.hints is not None else None
+        grasp, rgb, result = reason_on_frame(self.method, frame, request_id=request_id, options=options,
+                                             seq=self._next_seq(), timings=timings, hints=hints)
+        if result is not None and deadline_ns and time.time_ns() > deadline_ns:
             late = (f"deadline passed during the prediction ({result.timings_s.get('total', 0.0):.2f} s, "
                     f"{(time.time_ns() - deadline_ns) / 1e9:.2f} s late)")
-        grasp = grasp_message(result, frame, request_id=request_id, seq=self._next_seq(), timings_s=timings, error=late)
+            grasp = replace(grasp, status="failed", error=late)
         return grasp, rgb, result
+
+    def _hint_for(self, frame: RgbdFrame):
+        hint, no_hint = self.hints.hint_for(frame)
+        if hint is None:
+            self.log.warning("reasoner: no scene hint for frame %d of %s: %s", frame.header.seq, frame.camera, no_hint)
+        return hint, no_hint
 
     def _failed(self, frame: RgbdFrame | None, request_id: str, error: str, timings: dict[str, float],
                 camera: str = "") -> Grasp:

@@ -8,7 +8,7 @@ MuJoCo camera frame: p_mj = diag(1, −1, −1) · p_cv, p_world = R · p_mj + t
 
 from __future__ import annotations
 
-from reasoner_agent.method.result import GraspResult
+from reasoner_agent.method.result import GraspResult, PickRecord
 from shared.annotations import camera_to_world
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose, RgbdFrame, Vec3
 
@@ -66,3 +66,21 @@ def _pair(value) -> tuple[float, float]:
 
 def _triple(value) -> Vec3:
     return (float(value[0]), float(value[1]), float(value[2]))
+
+
+def result_from_grasp(grasp: Grasp, *, r_ee_m: float) -> GraspResult:
+    """What the overlay renderer needs of a ``Grasp`` from the wire (a recorded
+    one), as a GraspResult. The clearance circle, not on the wire, is r(z*)
+    for ``r_ee_m``; per-pick wait times are not on the wire either."""
+    k = grasp.frame.intrinsics
+    ok = grasp.status == "ok"
+    picks = tuple(PickRecord(index=i, round=p.round, grid=tuple(p.grid), cell=None if p.cell < 0 else p.cell,
+                             polygon=tuple(map(tuple, p.polygon)), explanation=p.explanation, skipped=p.skipped,
+                             reason=p.reason) for i, p in enumerate(grasp.picks))
+    return GraspResult(
+        status="ok" if ok else "failed", error=grasp.error, image_size=(grasp.frame.width, grasp.frame.height),
+        pixel=grasp.pixel, angle_rad=grasp.angle_rad, refined_pixel=grasp.refined_pixel, depth_m=grasp.depth_m,
+        clearance_px=(k.fx + k.fy) / 2.0 * r_ee_m / grasp.depth_m if grasp.depth_m > 0 else 0.0,
+        p_camera=grasp.p_camera, picks=picks, scene_context=grasp.scene_context, stopped_early=grasp.stopped_early,
+        queries=grasp.queries, skipped_picks=grasp.skipped_picks, timings_s=dict(grasp.timings_s),
+        oracle=grasp.oracle, model=grasp.model)

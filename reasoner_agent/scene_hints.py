@@ -21,6 +21,7 @@ from shared import codec
 from shared.annotations import AnnotationError, project_annotations
 from shared.errors import SchemaError
 from shared.messages import RgbdFrame, SimModel, SimState
+from shared.scene_state import state_at
 
 STATE_RING = 64  # at 100 Hz state, 0.64 s of history
 MODEL_CACHE = 4
@@ -53,10 +54,7 @@ class SceneHints:
         with self._lock:
             self._lock.wait_for(lambda: bool(self._states.get(world)) or self.rt.stop.is_set(), timeout=wait_s)
             ring = list(self._states.get(world, ()))
-        if not ring:
-            return None
-        before = [s for s in ring if s.header.stamp_ns <= stamp_ns]
-        return before[-1] if before else ring[0]
+        return state_at(ring, stamp_ns)
 
     def hint_for(self, frame: RgbdFrame) -> tuple[SceneHint | None, str]:
         """(hint, "") or (None, why not): no world named, no state yet, no model."""

@@ -21,6 +21,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("reasoner_agent.predict", "run ORACLE-Grasp on image files"),
     "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
     "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
+    # The application is a client (shared.cell.rereason); its entry point is the reasoner's, which runs the method
+    # in process: dispatched by name, so shared imports no agent.
+    "rereason": ("reasoner_agent.rereason", "run the method again on recorded frames, compare the grasps"),
 }
 
 

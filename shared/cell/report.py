@@ -105,12 +105,14 @@ def annotate_overlay(jpeg: bytes, hint: SceneHint) -> bytes:
 
 
 def figure_sheet(tiles: dict[str, bytes], *, columns: int = 4, tile_w: int = 320) -> np.ndarray:
+    """The JPEG ``tiles`` in their order, ``columns`` a row, each captioned with its name."""
     images = []
-    for name, jpeg in sorted(tiles.items()):
+    for name, jpeg in tiles.items():
         img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
         img = cv2.resize(img, (tile_w, int(img.shape[0] * tile_w / img.shape[1])))
-        cv2.putText(img, name, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(img, name, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+        # The name on a band of its own above the tile: the overlay's caption fills the image's top.
+        img = cv2.copyMakeBorder(img, 28, 0, 0, 0, cv2.BORDER_CONSTANT, value=(40, 40, 40))
+        cv2.putText(img, name, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
         images.append(img)
     h = max(i.shape[0] for i in images)
     images += [np.zeros_like(images[0])] * (-len(images) % columns)
@@ -164,7 +166,7 @@ def write(out: Path, rows: list, res: dict[str, Any], tiles: dict[str, bytes]) -
         cv2.imwrite(str(paths["k_sweep"]), k_sweep_plot(res["k_sweep"]))
     if tiles:
         paths["sheet"] = out / "figure-sheet.png"
-        cv2.imwrite(str(paths["sheet"]), figure_sheet(tiles))
+        cv2.imwrite(str(paths["sheet"]), figure_sheet(dict(sorted(tiles.items()))))
     return paths
 
 

@@ -158,12 +158,13 @@ def _replay(args: argparse.Namespace) -> int:
     config = ReplayConfig(rate=args.rate, loop=args.loop, start_s=args.start, duration_s=args.duration,
                           keys=tuple(args.keys), exclude=tuple(args.exclude), remap=tuple(args.remap),
                           paused=args.paused, wait_subscribers_s=args.wait_subscribers, serve=tuple(args.serve))
-    for path in args.files:  # say so before joining the bus, not after
-        if not Path(path).is_file():
-            raise ConfigError(f"{path}: no such file")
+    from shared.recording.series import group_series
+
+    # Said before joining the bus, not after; NAME.mcap stands for its split files.
+    files = [f for recording in group_series(args.files) for f in recording]
     progress = ProgressLine()
     with AgentRuntime(role="replay", settings=settings_from_args(args)) as rt:
-        replayer = Replayer(rt.session, args.files, config=config, stop=rt.stop,
+        replayer = Replayer(rt.session, files, config=config, stop=rt.stop,
                             on_progress=lambda stats, clock: progress.update(_progress_text(stats, clock, keys)))
         def on_key(char: str) -> None:
             if char == " ":
@@ -207,7 +208,8 @@ def mcap_parser() -> argparse.ArgumentParser:
     rec.add_argument("-o", "--output", type=Path, help="output (one FILE only; default: NAME.mcap for "
                                                        "NAME.mcap.active, else NAME.recovered.mcap)")
     exp = sub.add_parser("export", help="rewrite for Foxglove: images, annotations, joint states, transforms")
-    exp.add_argument("file", type=Path, metavar="FILE")
+    exp.add_argument("files", nargs="+", type=Path, metavar="FILE",
+                     help="one recording: a file, or the files of a split one (NAME_000.mcap ... or NAME.mcap for all)")
     exp.add_argument("--foxglove", type=Path, required=True, metavar="OUT.mcap", help="the file to write")
     for tool in (info, rec, exp):
         _add_common(tool)
@@ -244,8 +246,13 @@ def _recover(args: argparse.Namespace) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     from shared.recording.export_foxglove import export_foxglove
+    from shared.recording.series import group_series
 
-    stats = export_foxglove(args.file, args.foxglove)
+    recordings = group_series(args.files)
+    if len(recordings) != 1:
+        raise ConfigError(f"export takes one recording; {len(recordings)} were named "
+                          f"({', '.join(str(files[0]) for files in recordings)}): export each on its own")
+    stats = export_foxglove(recordings[0], args.foxglove)
     for topic, count in sorted(stats.exported.items()):
         print(f"{topic:<48} {count:>8} msgs")
     if stats.skipped:

@@ -1,5 +1,5 @@
-"""``oracle-grasp mcap export FILE --foxglove OUT.mcap``: a recording people can
-open in Foxglove.
+"""``oracle-grasp mcap export FILE [FILE ...] --foxglove OUT.mcap``: a recording
+people can open in Foxglove (the files of a split recording make one export).
 
 The cell's msgpack channels show in Foxglove only as raw messages, so the
 export rewrites what can be seen into Foxglove's own schemas (protobuf, via
@@ -15,13 +15,11 @@ import logging
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 import foxglove
 import foxglove.channels as fc
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
 
 from shared import codec
 from shared.errors import SchemaError
@@ -29,6 +27,7 @@ from shared.messages import ArmState, Grasp, RgbdFrame
 from shared.recording import foxglove_convert as conv
 from shared.recording import well_known as wk
 from shared.recording.errors import RecordingError
+from shared.recording.series import read_messages
 
 log = logging.getLogger("oracle.recording")
 TF_TOPIC = "/tf"
@@ -89,10 +88,12 @@ class _Channels:
         channel.log(message, log_time=log_time_ns)
 
 
-def export_foxglove(source: Path, output: Path, *, compression: str = "zstd") -> ExportStats:
-    """Write ``output`` from ``source``; raises RecordingError for an unreadable
-    source or an existing output."""
-    source, output = Path(source), Path(output)
+def export_foxglove(source: Path | list[Path], output: Path, *, compression: str = "zstd") -> ExportStats:
+    """Write ``output`` from ``source``: one file, or the files of one split
+    recording (read as one, in log-time order). Raises RecordingError for an
+    unreadable source or an existing output."""
+    sources = [Path(p) for p in source] if isinstance(source, (list, tuple)) else [Path(source)]
+    output = Path(output)
     if output.exists():
         raise RecordingError(f"{output} exists: choose another --foxglove name or move it away")
     options = MCAPWriteOptions(compression=_COMPRESSIONS.get(compression))
@@ -101,29 +102,21 @@ def export_foxglove(source: Path, output: Path, *, compression: str = "zstd") ->
     writer = foxglove.open_mcap(output, context=context, writer_options=options)
     try:
         channels = _Channels(context)
-        for key, encoding, payload, log_time in _samples(source):
+        for _, channel, message in read_messages(sources):
+            key, encoding, payload, log_time = (wk.zenoh_key_of(channel), wk.zenoh_encoding_of(channel),
+                                                message.data, message.log_time)
             for topic, message in _convert(key, encoding, payload, log_time, stats):
                 channels.log(topic, message, log_time_ns=log_time)
                 stats.exported[topic] += 1
-        writer.write_metadata(wk.RECORDING_METADATA, {"exported_from": str(source)})
+        writer.write_metadata(wk.RECORDING_METADATA, {"exported_from": " ".join(map(str, sources))})
     except BaseException:
         writer.close()
         output.unlink(missing_ok=True)  # no half export left behind to be mistaken for a whole one
         raise
     writer.close()
-    log.info("exported %s → %s: %d messages on %d topics; left out %s", source, output,
+    log.info("exported %s → %s: %d messages on %d topics; left out %s", " ".join(map(str, sources)), output,
              sum(stats.exported.values()), len(stats.exported), dict(stats.skipped) or "nothing")
     return stats
-
-
-def _samples(source: Path) -> Iterator[tuple[str, str, bytes, int]]:
-    try:
-        with open(source, "rb") as stream:
-            for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
-                yield wk.zenoh_key_of(channel), wk.zenoh_encoding_of(channel), message.data, message.log_time
-    except (OSError, McapError, ValueError) as exc:
-        raise RecordingError(f"cannot read {source} ({exc}); if it was cut short, run "
-                             f"`oracle-grasp mcap recover {source}` first") from exc
 
 
 def _convert(key: str, encoding: str, payload: bytes, log_time_ns: int, stats: ExportStats) -> list[Output]:

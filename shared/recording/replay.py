@@ -29,6 +29,7 @@ from shared.recording import well_known as wk
 from shared.recording.clock import PlaybackClock
 from shared.recording.errors import RecordingError
 from shared.recording.filters import KeyFilter, parse_key_expressions
+from shared.recording.series import read_messages
 
 log = logging.getLogger("oracle.replay")
 # How often a long wait (a gap in the recording, a pause) comes back to report progress.
@@ -195,15 +196,7 @@ class Replayer:
         return True
 
     def _messages(self) -> Iterator[tuple[Path, Channel, Message]]:
-        for path in self._paths:
-            with open(path, "rb") as stream:
-                reader = make_reader(stream)
-                try:
-                    for _, channel, message in reader.iter_messages(
-                            log_time_order=True, starting_at=self.stats.start_ns, ending_before=self.stats.end_ns):
-                        yield path, channel, message
-                except (McapError, ValueError) as exc:
-                    raise RecordingError(f"{path}: unreadable ({exc}); try `oracle-grasp mcap recover {path}`") from exc
+        return read_messages(self._paths, start_ns=self.stats.start_ns, end_ns=self.stats.end_ns)
 
 
 def _summary(path: Path):

@@ -1,0 +1,71 @@
+"""The reasoner's job on one frame, with no bus: decode it, run ORACLE-Grasp,
+make the wire ``Grasp``. The agent serves requests with it; re-reasoning
+from recordings runs it on recorded frames, so both make grasps alike.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from reasoner_agent.grasp_wire import failed_grasp, grasp_message
+from reasoner_agent.method.config import MethodConfig
+from reasoner_agent.method.pipeline import predict_grasp
+from reasoner_agent.method.result import GraspResult
+from reasoner_agent.oracles.base import Oracle, OracleError, SceneHint
+from reasoner_agent.prompts import Prompts
+from shared.errors import SchemaError
+from shared.images import decode_depth_m, decode_rgb
+from shared.messages import Grasp, GraspOptions, RgbdFrame
+
+# What a job makes: the Grasp, and the image and result its overlay is drawn from (None: the method did not run).
+Outcome = tuple[Grasp, np.ndarray | None, GraspResult | None]
+# frame -> (hint, "") or (None, why there is none)
+HintSource = Callable[[RgbdFrame], tuple[SceneHint | None, str]]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Method:
+    """What a reasoner runs: an oracle, its prompts and the method's settings."""
+
+    oracle: Oracle
+    prompts: Prompts
+    config: MethodConfig
+
+
+def reason_on_frame(method: Method, frame: RgbdFrame, *, request_id: str, options: GraspOptions | None, seq: int,
+                    timings: dict[str, float], hints: HintSource | None = None) -> Outcome:
+    """The Grasp for ``frame``. A frame that does not decode and an oracle that cannot
+    answer give a failed Grasp that says so (never an exception); ``hints`` gives the
+    annotation oracle its scene hint (its wait is timed as ``hint``)."""
+    oracle = method.oracle
+    t0 = time.monotonic()
+    try:
+        rgb = decode_rgb(frame.rgb)
+        depth = decode_depth_m(frame.depth) if frame.depth is not None else None
+    except SchemaError as exc:
+        return _failed(method, frame, request_id, seq, f"frame {frame.header.seq} does not decode: {exc}", timings), None, None
+    timings = {**timings, "decode": time.monotonic() - t0}
+    hint, no_hint = None, ""
+    if hints is not None:
+        t0 = time.monotonic()
+        hint, no_hint = hints(frame)  # may wait for the world's state and model
+        timings["hint"] = time.monotonic() - t0
+    try:
+        result = predict_grasp(rgb, oracle=oracle, depth=depth, intrinsics=frame.intrinsics, options=options,
+                               config=method.config, prompts=method.prompts, hint=hint)
+    except OracleError as exc:
+        why = f"oracle {oracle.name} ({oracle.model}) could not answer: {exc}"
+        if no_hint:
+            why += f" (no scene hint: {no_hint})"
+        return _failed(method, frame, request_id, seq, why, timings), rgb, None
+    return grasp_message(result, frame, request_id=request_id, seq=seq, timings_s=timings), rgb, result
+
+
+def _failed(method: Method, frame: RgbdFrame, request_id: str, seq: int, error: str,
+            timings: dict[str, float]) -> Grasp:
+    return failed_grasp(camera=frame.camera, frame=frame, request_id=request_id, seq=seq, error=error,
+                        oracle=method.oracle.name, model=method.oracle.model, timings_s=timings)
