@@ -116,7 +116,7 @@ def rereason(config: RereasonConfig, reasoner: Reasoner) -> int:
     if total == 0:
         raise ConfigError(f"no grasp requests in {', '.join(map(str, config.files))} (record the cell while it "
                           "picks: `oracle-grasp demo`, or `oracle-grasp record` beside a running cell)")
-    progress, state, start = Progress(total=total), _Run(), time.monotonic()
+    progress, state, start = Progress(total=total, stream=sys.stderr), _Run(), time.monotonic()
     for recording in recordings:
         for job, frame, scene in frames_for(recording):
             row = _one(recording, job, frame, scene, reasoner, state, config.sheet)

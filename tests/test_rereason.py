@@ -1,0 +1,173 @@
+"""Re-reasoning from recordings, end to end: a real demo (every agent a process,
+its reasoner asking a scripted LMM server over HTTP) records two picks; the
+recording is re-reasoned in process with the same oracle (nothing moves),
+with another oracle (the table matches grasps computed directly on the
+recorded frames) and with a changed prompt (a grasp moves: --fail-over exits 1).
+The LMM is the only stand-in: a scripted server on loopback that reads the grid
+from the prompt, as a model does."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from reasoner_agent.method.pipeline import predict_grasp
+from reasoner_agent.oracles import make_oracle
+from reasoner_agent.oracles.fake_replies import target_responder
+from reasoner_agent.oracles.fake_server import FakeLmmServer
+from shared import codec
+from shared.cli import main as cli_main
+from shared.images import decode_depth_m, decode_rgb
+from shared.messages import Grasp, GraspRequest, RgbdFrame
+from shared.recording import well_known as wk
+from shared.recording.series import group_series
+from shared.recording.writer import RecordingWriter, WriterConfig
+from tests.conftest import REPO, agent_env
+
+# An off-centre point of every view: a prompt that misstates the grid (columns and rows
+# swapped) sends the server's answer to another cell, as it would a model's.
+TARGET = (0.3, 0.62)
+SWAPPED = {"numbering": "The image is divided into a grid of {rows} columns and {columns} rows. The number of every "
+                        "cell is written inside it, from 0 at the top-left, up to {last_cell}. Answer with that number."}
+
+
+@pytest.fixture(scope="module")
+def lmm():
+    with FakeLmmServer(responder=target_responder(target=TARGET)) as server:
+        yield server
+
+
+@pytest.fixture(scope="module")
+def recording(lmm, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("demo")
+    proc = subprocess.run([sys.executable, "-m", "shared.cli", "demo", "--picks", "2", "--realtime", "0", "--json",
+                           "--oracle", "openai", "--base-url", lmm.base_url, "--model", "fake-vision",
+                           "--out", str(out)], cwd=REPO, env=agent_env(), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return Path(json.loads(proc.stdout)["record"])
+
+
+def rereason(tmp_path: Path, *args: str) -> tuple[int, dict]:
+    out = tmp_path / f"rr-{len(list(tmp_path.glob('rr-*')))}"
+    code = cli_main(["rereason", *args, "--out", str(out)])
+    return code, json.loads((out / "rereason.json").read_text())
+
+
+def openai(lmm) -> list[str]:
+    return ["--oracle", "openai", "--base-url", lmm.base_url, "--model", "fake-vision"]
+
+
+def recorded_work(path: Path) -> list[tuple[GraspRequest, Grasp, RgbdFrame]]:
+    """Each request, its grasp and the frame the grasp names: read here with the mcap library alone."""
+    by_schema: dict[str, list] = {}
+    with open(path, "rb") as stream:
+        for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+            schema = channel.metadata.get(wk.META_SCHEMA)
+            if schema in (GraspRequest.SCHEMA, Grasp.SCHEMA, RgbdFrame.SCHEMA):
+                by_schema.setdefault(schema, []).append(codec.decode(message.data))
+    frames = {(f.camera, f.header.seq, f.header.stamp_ns): f for f in by_schema[RgbdFrame.SCHEMA]}
+    grasps = {g.request_id: g for g in by_schema[Grasp.SCHEMA]}
+    work = []
+    for req in by_schema[GraspRequest.SCHEMA]:
+        g = grasps[req.request_id]
+        work.append((req, g, frames[(g.frame.camera, g.frame.header.seq, g.frame.header.stamp_ns)]))
+    return work
+
+
+def test_the_same_oracle_moves_nothing(recording, lmm, tmp_path, capsys):
+    code, res = rereason(tmp_path, str(recording), *openai(lmm), "--fail-over", "0.5")
+    assert code == 0
+    rows = res["rows"]
+    assert len(rows) == 2 and all(r["recorded"]["status"] == "ok" == r["new"]["status"] for r in rows)
+    assert [r["moved_px"] for r in rows] == [0.0, 0.0] and [r["moved_mm"] for r in rows] == [0.0, 0.0]
+    assert [r["new"]["queries"] for r in rows] == [r["recorded"]["queries"] for r in rows]
+    s = res["summary"]
+    assert s["moved_mm"]["max"] == 0.0 and s["status_changes"] == {} and s["lost"] == 0
+    assert res["run"]["failed"] == [] and "ETA" in capsys.readouterr().err
+    # The recording holds the scenes: both are scored against the annotations, equally.
+    assert s["accuracy"]["recorded"]["scored"] == 2 and s["better"] == "same"
+
+
+def test_another_oracle_gives_the_grasps_computed_directly(recording, tmp_path):
+    code, res = rereason(tmp_path, str(recording), "--oracle", "geometric", "--sheet", "1")
+    assert code == 0
+    oracle = make_oracle("geometric")  # one oracle for both requests, in order, as the command
+    direct = []
+    for req, _, frame in recorded_work(recording):
+        direct.append(predict_grasp(decode_rgb(frame.rgb), oracle=oracle, depth=decode_depth_m(frame.depth),
+                                    intrinsics=frame.intrinsics, options=req.options))
+    for row, result, (req, recorded, frame) in zip(res["rows"], direct, recorded_work(recording), strict=True):
+        assert row["request_id"] == req.request_id and row["frame_seq"] == frame.header.seq
+        new = row["new"]
+        assert new["status"] == "ok" and new["oracle"] == "geometric"
+        assert new["refined_pixel"] == pytest.approx(result.refined_pixel)
+        assert new["angle_deg"] == pytest.approx(result.angle_deg) and new["depth_m"] == pytest.approx(result.depth_m)
+        assert row["recorded"]["refined_pixel"] == pytest.approx(recorded.refined_pixel)
+        moved = math.dist(result.refined_pixel, recorded.refined_pixel)
+        assert row["moved_px"] == pytest.approx(moved) and moved > 1.0  # another oracle, another grasp
+        assert row["moved_mm"] == pytest.approx(1000 * math.dist(result.p_camera, recorded.p_camera))
+    s = res["summary"]
+    assert s["moved_px"]["max"] == pytest.approx(max(r["moved_px"] for r in res["rows"]))
+    assert s["better"] in ("recorded", "new")
+    out = tmp_path / "rr-0"
+    assert (out / "sheet.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| request |" in (out / "rereason.md").read_text()
+
+
+def test_a_changed_prompt_that_moves_a_grasp_fails_the_gate(recording, lmm, tmp_path):
+    prompts = tmp_path / "swapped.json"
+    prompts.write_text(json.dumps(SWAPPED))
+    proc = subprocess.run([sys.executable, "-m", "shared.cli", "rereason", str(recording), *openai(lmm),
+                           "--prompts", str(prompts), "--fail-over", "5", "--out", str(tmp_path / "gate")],
+                          cwd=REPO, env=agent_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    res = json.loads((tmp_path / "gate" / "rereason.json").read_text())
+    assert res["run"]["failed"] and "FAILED" in proc.stdout
+    assert max(r["moved_mm"] or 0.0 for r in res["rows"]) > 5.0
+
+
+def test_split_recordings_read_as_one_series(recording, lmm, tmp_path):
+    split = tmp_path / "split" / "cell.mcap"
+    split.parent.mkdir()
+    resplit(recording, split, parts=3)
+    files = sorted(split.parent.glob("cell_*.mcap"))
+    assert len(files) >= 2 and group_series([split]) == [files] == group_series(files)
+    code, res = rereason(tmp_path, str(split), *openai(lmm))  # NAME.mcap stands for its split files
+    assert code == 0 and [r["moved_mm"] for r in res["rows"]] == [0.0, 0.0]
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    assert cli_main(["rereason", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "o")]) == 2
+    assert "missing.mcap: no such file" in capsys.readouterr().err
+    empty = tmp_path / "empty.mcap"
+    RecordingWriter(WriterConfig(path=empty)).close()
+    assert cli_main(["rereason", str(empty), "--out", str(tmp_path / "o")]) == 2
+    assert "no grasp requests" in capsys.readouterr().err
+
+
+def resplit(source: Path, target: Path, *, parts: int) -> None:
+    """``source`` rewritten as a split recording of about ``parts`` files."""
+    with open(source, "rb") as stream:
+        stats = make_reader(stream).get_summary().statistics
+    span_s = (stats.message_end_time - stats.message_start_time) / 1e9
+    with RecordingWriter(WriterConfig(path=target, split_duration_s=span_s / parts + 1e-3)) as writer, \
+            open(source, "rb") as stream:
+        for _, channel, m in make_reader(stream).iter_messages(log_time_order=True):
+            writer.write(wk.zenoh_key_of(channel), m.data, encoding=wk.zenoh_encoding_of(channel),
+                         log_time_ns=m.log_time, publish_time_ns=m.publish_time)
+
+
+def test_split_names_group_by_recording(tmp_path):
+    for name in ("a_000.mcap", "a_001.mcap", "a_010.mcap", "b.mcap", "ab_000.mcap"):
+        (tmp_path / name).write_bytes(b"")
+    a = [tmp_path / n for n in ("a_000.mcap", "a_001.mcap", "a_010.mcap")]
+    assert group_series([tmp_path / "a.mcap"]) == [a]
+    assert group_series([a[2], a[0], tmp_path / "b.mcap"]) == [[a[0], a[2]], [tmp_path / "b.mcap"]]
+    assert np.all([len(g) == 1 for g in group_series([tmp_path / "ab_000.mcap", tmp_path / "b.mcap"])])
