@@ -17,7 +17,9 @@ import cv2
 from reasoner_agent.method.config import DEPTH_MODES, MethodConfig
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.method.result import GraspResult
-from reasoner_agent.oracle_flags import KEY_HELP, add_oracle_arguments, add_schedule_arguments, oracle_options
+from reasoner_agent.oracle_flags import (
+    KEY_HELP, OneLineParser, add_oracle_arguments, add_schedule_arguments, oracle_options,
+)
 from reasoner_agent.oracles import make_oracle
 from reasoner_agent.oracles.base import OracleError
 from reasoner_agent.overlay import render_overlay
@@ -36,13 +38,8 @@ where RUN.json is the --json output of an earlier run.
 """ + KEY_HELP
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, not the whole usage
-        self.exit(2, f"{self.prog}: {message} (see --help)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Predict a grasp on an RGB(-D) image with ORACLE-Grasp.",
+    p = OneLineParser(prog=PROG, description="Predict a grasp on an RGB(-D) image with ORACLE-Grasp.",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     io = p.add_argument_group("inputs and outputs")
     io.add_argument("--rgb", required=True, metavar="IMAGE", help="RGB image (PNG or JPEG)")

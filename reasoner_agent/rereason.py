@@ -15,7 +15,9 @@ import argparse
 import logging
 import sys
 
-from reasoner_agent.oracle_flags import KEY_HELP, add_oracle_arguments, add_schedule_arguments, oracle_options
+from reasoner_agent.oracle_flags import (
+    KEY_HELP, OneLineParser, add_oracle_arguments, add_schedule_arguments, oracle_options,
+)
 from shared.errors import OracleGraspError
 
 PROG = "oracle-grasp rereason"
@@ -34,15 +36,10 @@ or was lost), 2 bad input, 3 the oracle answered no request.
 """ + KEY_HELP
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, not the whole usage
-        self.exit(2, f"{self.prog}: {message} (see --help)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
     from shared.cell.rereason.run import add_arguments
 
-    p = _Parser(prog=PROG, description="Run the method again on recorded frames and compare the grasps.",
+    p = OneLineParser(prog=PROG, description="Run the method again on recorded frames and compare the grasps.",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(p)
     add_oracle_arguments(p)

@@ -238,3 +238,30 @@ def test_record_refuses_an_existing_output_before_joining_the_bus(tmp_path, caps
     # No router listens there: only a check made before connecting can answer.
     assert record_main(["-o", str(tmp_path / "taken.mcap"), "--mode", "client", "--connect", "tcp/127.0.0.1:9"]) == 1
     assert "taken.mcap exists" in capsys.readouterr().err
+
+
+def test_export_reads_a_split_recording_as_one(tmp_path, capsys):
+    grasp = next(m for m in all_messages() if m.SCHEMA == "oracle.Grasp")
+    samples = [("oracle/camera/overhead/rgbd", rgbd_frame()), ("oracle/grasp/overhead", grasp),
+               ("oracle/arm/panda/state", ArmState(header=Header(), arm="panda", q=(0.0,) * 7))] * 3
+    whole, split = tmp_path / "whole.mcap", tmp_path / "split.mcap"
+    for config in (WriterConfig(path=whole), WriterConfig(path=split, split_duration_s=1.0)):
+        with RecordingWriter(config) as writer:
+            for i, (key, msg) in enumerate(samples):
+                write(writer, key, msg, T0 + i * S // 2)
+    parts = sorted(tmp_path.glob("split_*.mcap"))
+    assert len(parts) == 5
+    outputs = []
+    for name, args in (("whole", [str(whole)]), ("parts", list(map(str, parts))), ("named", [str(split)])):
+        outputs.append(tmp_path / f"{name}-foxglove.mcap")
+        assert mcap_main(["export", *args, "--foxglove", str(outputs[-1])]) == 0
+    listing = capsys.readouterr().out
+    exported = []
+    for out in outputs:
+        with open(out, "rb") as stream:
+            reader = make_reader(stream)
+            exported.append([(ch.topic, m.log_time) for _, ch, m in reader.iter_messages(log_time_order=True)])
+    assert exported[0] == exported[1] == exported[2] and len(exported[0]) > len(samples)
+    assert "/oracle/grasp/overhead/annotations" in listing
+    assert mcap_main(["export", str(whole), str(parts[0]), "--foxglove", str(tmp_path / "two.mcap")]) == 2
+    assert "one recording" in capsys.readouterr().err
