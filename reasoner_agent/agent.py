@@ -234,8 +234,8 @@ class ReasonerAgent:
                deadline_ns: int) -> Outcome:
         """(Grasp, rgb, result) for one frame; result None when the method did not run."""
         hints = self._hint_for if self.hints is not None else None
-        grasp, rgb, result = reason_on_frame(self.method, frame, request_id=request_id, options=options,
-                                             seq=self._next_seq(), timings=timings, hints=hints)
+        grasp, rgb, result, _ = reason_on_frame(self.method, frame, request_id=request_id, options=options,
+                                                seq=self._next_seq(), timings=timings, hints=hints)
         if result is not None and deadline_ns and time.time_ns() > deadline_ns:
             late = (f"deadline passed during the prediction ({result.timings_s.get('total', 0.0):.2f} s, "
                     f"{(time.time_ns() - deadline_ns) / 1e9:.2f} s late)")

@@ -16,7 +16,8 @@ import logging
 import sys
 
 from reasoner_agent.oracle_flags import (
-    KEY_HELP, OneLineParser, add_oracle_arguments, add_schedule_arguments, oracle_options,
+    KEY_HELP, OneLineParser, add_method_argument, add_oracle_arguments, add_schedule_arguments, oracle_options,
+    refinements_from,
 )
 from shared.errors import OracleGraspError
 
@@ -28,7 +29,7 @@ examples:
   oracle-grasp rereason cam_000.mcap cam_001.mcap --fail-over 20           # CI gate: exit 1 when a grasp moves > 20 mm
 
 For every recorded request the method runs on the frame the recorded grasp names, with the request's own
-options; the table sets recorded against new: refined pixel p*, angle, depth, status, the distance between the
+options and the method the recorded grasp names (--method paper|refined [--without ...] sets another); the table sets recorded against new: refined pixel p*, angle, depth, status, the distance between the
 two grasps (px, and mm between their points), queries and time. Simulated recordings hold the scene, so both are
 also scored against its annotations. Writes OUT/rereason.json, OUT/rereason.md and OUT/sheet.png (recorded |
 new overlays of the requests that moved most). Exit 0 done, 1 --fail-over tripped (a grasp moved more than MM
@@ -43,7 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(p)
     add_oracle_arguments(p)
-    add_schedule_arguments(p.add_argument_group("method"))
+    m = p.add_argument_group("method")
+    add_method_argument(m, without=True, as_recorded=True)
+    add_schedule_arguments(m)
     p.add_argument("-v", "--verbose", action="store_true", help="log what the oracle does (retries, replies)")
     return p
 
@@ -58,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         config = config_from_args(args, default_out=default_out("rereason"))
-        with InProcessReasoner.from_args(args, options=oracle_options(args)) as reasoner:
+        with InProcessReasoner.from_args(args, options=oracle_options(args),
+                                         refinements=refinements_from(args)) as reasoner:
             return rereason(config, reasoner)
     except OracleGraspError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
