@@ -25,7 +25,7 @@ from reasoner_agent.oracles.fake_server import FakeLmmServer
 from shared import codec
 from shared.cli import main as cli_main
 from shared.images import decode_depth_m, decode_rgb
-from shared.messages import Grasp, GraspRequest, RgbdFrame
+from shared.messages import Grasp, GraspOptions, GraspRequest, RgbdFrame, replace
 from shared.recording import well_known as wk
 from shared.recording.series import group_series
 from shared.recording.writer import RecordingWriter, WriterConfig
@@ -95,27 +95,38 @@ def test_the_same_oracle_moves_nothing(recording, lmm, tmp_path, capsys):
     assert s["accuracy"]["recorded"]["scored"] == 2 and s["better"] == "same"
 
 
-def test_another_oracle_gives_the_grasps_computed_directly(recording, tmp_path):
-    code, res = rereason(tmp_path, str(recording), "--oracle", "geometric", "--sheet", "1")
+@pytest.mark.parametrize("mode", ["another oracle", "another method"])
+def test_the_table_holds_the_grasps_computed_directly(recording, lmm, tmp_path, mode):
+    if mode == "another oracle":
+        args, oracle, method = ["--oracle", "geometric"], make_oracle("geometric"), "paper"
+    else:
+        args, oracle, method = ["--oracle", "geometric", "--method", "refined"], make_oracle("geometric"), "refined"
+    code, res = rereason(tmp_path, str(recording), *args, "--sheet", "1")
     assert code == 0
-    oracle = make_oracle("geometric")  # one oracle for both requests, in order, as the command
-    direct = []
-    for req, _, frame in recorded_work(recording):
+    work = recorded_work(recording)
+    direct = []  # one oracle for both requests, in order, as the command
+    for req, recorded, frame in work:
+        assert recorded.method == "paper"  # what the demo ran
+        options = replace(req.options or GraspOptions(), method=method)
         direct.append(predict_grasp(decode_rgb(frame.rgb), oracle=oracle, depth=decode_depth_m(frame.depth),
-                                    intrinsics=frame.intrinsics, options=req.options))
-    for row, result, (req, recorded, frame) in zip(res["rows"], direct, recorded_work(recording), strict=True):
+                                    intrinsics=frame.intrinsics, options=options))
+    oracle.close()
+    for row, result, (req, recorded, frame) in zip(res["rows"], direct, work, strict=True):
         assert row["request_id"] == req.request_id and row["frame_seq"] == frame.header.seq
         new = row["new"]
-        assert new["status"] == "ok" and new["oracle"] == "geometric"
+        assert new["status"] == result.status == "ok" and new["oracle"] == result.oracle
+        assert (new["method"], row["recorded"]["method"]) == (method, "paper")
         assert new["refined_pixel"] == pytest.approx(result.refined_pixel)
         assert new["angle_deg"] == pytest.approx(result.angle_deg) and new["depth_m"] == pytest.approx(result.depth_m)
+        assert new["queries"] == result.queries
         assert row["recorded"]["refined_pixel"] == pytest.approx(recorded.refined_pixel)
         moved = math.dist(result.refined_pixel, recorded.refined_pixel)
-        assert row["moved_px"] == pytest.approx(moved) and moved > 1.0  # another oracle, another grasp
+        assert row["moved_px"] == pytest.approx(moved)
         assert row["moved_mm"] == pytest.approx(1000 * math.dist(result.p_camera, recorded.p_camera))
+    assert max(r["moved_px"] for r in res["rows"]) > 1.0  # the change changed a grasp
     s = res["summary"]
     assert s["moved_px"]["max"] == pytest.approx(max(r["moved_px"] for r in res["rows"]))
-    assert s["better"] in ("recorded", "new")
+    assert s["accuracy"]["new"]["scored"] == 2 and s["better"] in ("recorded", "new", "same")
     out = tmp_path / "rr-0"
     assert (out / "sheet.png").read_bytes()[:4] == b"\x89PNG"
     assert "| request |" in (out / "rereason.md").read_text()

@@ -37,6 +37,7 @@ class Side:
     time_s: float | None = None
     oracle: str = ""
     model: str = ""
+    method: str = ""  # paper, refined ("" when none ran)
     pos_err_mm: float | None = None  # against the closest annotation (simulated scenes)
     nrmse_x100: float | None = None
     ori_err_deg: float | None = None
@@ -86,7 +87,7 @@ def side(grasp: Grasp | None, scene: Scene | None) -> Side:
                 angle_deg=math.degrees(grasp.angle_rad) if grasp.status == "ok" else None,
                 depth_m=grasp.depth_m if has_point else None, p_camera=grasp.p_camera if has_point else None,
                 queries=grasp.queries, time_s=grasp.timings_s.get("total"), oracle=grasp.oracle, model=grasp.model,
-                **errors)
+                method=grasp.method, **errors)
 
 
 def _errors(grasp: Grasp, scene: Scene | None) -> dict:
