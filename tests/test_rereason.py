@@ -23,6 +23,7 @@ from reasoner_agent.oracles import make_oracle
 from reasoner_agent.oracles.fake_replies import target_responder
 from reasoner_agent.oracles.fake_server import FakeLmmServer
 from shared import codec
+from shared.cell.launcher import free_port
 from shared.cli import main as cli_main
 from shared.images import decode_depth_m, decode_rgb
 from shared.messages import Grasp, GraspOptions, GraspRequest, RgbdFrame, replace
@@ -152,6 +153,15 @@ def test_split_recordings_read_as_one_series(recording, lmm, tmp_path):
     assert len(files) >= 2 and group_series([split]) == [files] == group_series(files)
     code, res = rereason(tmp_path, str(split), *openai(lmm))  # NAME.mcap stands for its split files
     assert code == 0 and [r["moved_mm"] for r in res["rows"]] == [0.0, 0.0]
+
+
+def test_an_oracle_that_answers_nothing_is_exit_3(recording, tmp_path, capsys):
+    dead = f"http://127.0.0.1:{free_port()}/v1"  # nothing listens there
+    code, res = rereason(tmp_path, str(recording), "--oracle", "openai", "--base-url", dead, "--model", "m",
+                         "--oracle-option", "max_retries=0")
+    assert code == 3 and "could not answer any request" in capsys.readouterr().err
+    assert [r["new"]["status"] for r in res["rows"]] == ["failed", "failed"] and res["summary"]["lost"] == 2
+    assert all("could not answer" in r["new"]["error"] for r in res["rows"])
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
