@@ -5,8 +5,7 @@
 :func:`add_schedule_arguments` how a round's picks are sent);
 :func:`oracle_options` turns the parsed flags into the keyword options of
 :func:`reasoner_agent.oracles.make_oracle`, raising ConfigError on flags
-that do not fit the chosen oracle. :class:`OneLineParser` keeps a bad
-flag's error to one line.
+that do not fit the chosen oracle.
 """
 
 from __future__ import annotations
@@ -24,13 +23,6 @@ HTTP_ORACLES = ("openai", "ollama")
 _HTTP_FLAGS = ("base_url", "model", "api_key", "api_key_env")
 KEY_HELP = ("The API key of openai/ollama is --api-key, else the variable named by --api-key-env, else "
             "ORACLE_API_KEY, else OPENAI_API_KEY; local servers need none.")
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, not the whole usage."""
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: {message} (see --help)\n")
 
 
 def add_oracle_arguments(parser: argparse.ArgumentParser) -> argparse._ArgumentGroup:

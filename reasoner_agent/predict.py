@@ -18,13 +18,14 @@ from reasoner_agent.method.config import DEPTH_MODES, MethodConfig
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.method.result import GraspResult
 from reasoner_agent.oracle_flags import (
-    KEY_HELP, OneLineParser, add_method_argument, add_oracle_arguments, add_schedule_arguments, oracle_options,
+    KEY_HELP, add_method_argument, add_oracle_arguments, add_schedule_arguments, oracle_options,
     refinements_from,
 )
 from reasoner_agent.oracles import make_oracle
 from reasoner_agent.oracles.base import OracleError
 from reasoner_agent.overlay import render_overlay
 from reasoner_agent.prompts import load_prompts
+from shared.cli import OneLineParser
 from shared.errors import ConfigError
 from shared.image_files import check_same_size, load_depth, load_intrinsics, load_rgb
 from shared.messages import GraspOptions

@@ -6,8 +6,16 @@ module only dispatches by name, so ``shared`` never imports an agent.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import sys
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser for a sub-command whose errors are one line, not the whole usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see --help)\n")
+
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -22,9 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "command": ("shared.cell.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
     "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
     "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
-    # The application is a client (shared.cell.rereason); its entry point is the reasoner's, which runs the method
-    # in process: dispatched by name, so shared imports no agent.
-    "rereason": ("reasoner_agent.rereason", "run the method again on recorded frames, compare the grasps"),
+    "rereason": ("shared.cell.rereason.run", "run the method again on recorded frames, compare the grasps"),
 }
 
 

@@ -5,11 +5,8 @@ For every request a recording holds, the method runs again, in this process
 (no bus), on the frame the recorded reasoner used, with the request's own
 options; each new grasp is set against the recorded one (:mod:`.compare`)
 and the results are written as JSON, Markdown and a sheet of overlays
-(:mod:`.report`). The method itself is the reasoner's: it reaches this
-application through the :class:`Reasoner` seam, which the reasoner's entry
-point of this command (``reasoner_agent.rereason``, named by the CLI's
-dispatch) builds with the reasoner's own oracle flags, so ``shared`` imports
-no agent.
+(:mod:`.report`). The method is the reasoner's own, with its own oracle
+flags, reached through the one boundary :mod:`.method`.
 
 Exit status: 0 done; 1 ``--fail-over MM``: some grasp moved more than MM mm
 or was lost; 2 bad input (files, flags, a recording without requests); 3 the
@@ -20,48 +17,25 @@ from __future__ import annotations
 
 import argparse
 import heapq
+import logging
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 from shared.annotations import AnnotationError, project_annotations
 from shared.cell.progress import Progress
 from shared.cell.report import annotate_overlay
 from shared.cell.rereason import report
+from shared.cell.rereason.method import Reasoner, method_side
 from shared.cell.rereason.compare import Row, compare, over, summarise
 from shared.cell.rereason.recorded import Job, Recording, Scene, frames_for, read_jobs
-from shared.errors import ConfigError
+from shared.cli import OneLineParser
+from shared.errors import ConfigError, OracleGraspError
 from shared.messages import Grasp, RgbdFrame
 from shared.recording.series import group_series
 
 PROG = "oracle-grasp rereason"
-
-
-@dataclass(frozen=True, kw_only=True)
-class NewGrasp:
-    """What the method made of one recorded request: the Grasp, its overlay JPEG
-    (None when the method did not run), and whether the oracle could not answer at all."""
-
-    grasp: Grasp
-    overlay: bytes | None = None
-    unreachable: bool = False
-
-
-class Reasoner(Protocol):
-    """The method, in process. ``label`` names it in the results ("geometric/v1")."""
-
-    label: str
-
-    def grasp(self, frame: RgbdFrame, *, job: Job, scene: Scene | None, seq: int) -> NewGrasp:
-        """The new grasp for ``job`` on ``frame``, with the request's options. An oracle
-        that cannot answer gives a failed Grasp that says so, as the agent's do."""
-        ...
-
-    def draw(self, frame: RgbdFrame, grasp: Grasp) -> bytes | None:
-        """A recorded ``grasp`` drawn on ``frame`` the way a new one is (JPEG)."""
-        ...
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -144,14 +118,16 @@ def _one(recording: Recording, job: Job, frame: RgbdFrame | None, scene: Scene |
                else "the recording holds neither the request nor the frame its grasp names")
         return compare(job, None, None, recording=recording.name, note=why)
     state.seq += 1
-    made = reasoner.grasp(frame, job=job, scene=scene, seq=state.seq)
-    state.unreachable += int(made.unreachable)
-    row = compare(job, made.grasp, scene, recording=recording.name)
-    if sheet and made.overlay is not None and job.grasp is not None:
+    new, overlay, unreachable = reasoner.grasp(
+        frame, request_id=job.request_id, options=job.request.options if job.request is not None else None,
+        recorded=job.grasp, model=scene.model if scene else None, state=scene.state if scene else None, seq=state.seq)
+    state.unreachable += int(unreachable)
+    row = compare(job, new, scene, recording=recording.name)
+    if sheet and overlay is not None and job.grasp is not None:
         key = row.moved_mm if row.moved_mm is not None else (row.moved_px or 0.0) + (1e6 if row.status_change else 0)
         recorded_jpeg = reasoner.draw(frame, job.grasp)
         if recorded_jpeg is not None:
-            tiles = [_with_annotations(jpeg, scene, job.grasp) for jpeg in (recorded_jpeg, made.overlay)]
+            tiles = [_with_annotations(jpeg, scene, job.grasp) for jpeg in (recorded_jpeg, overlay)]
             heapq.heappush(state.moved, (key, len(state.rows), row, *tiles))
             if len(state.moved) > sheet:
                 heapq.heappop(state.moved)
@@ -200,3 +176,44 @@ def _say(config: RereasonConfig, res: dict, paths: dict[str, Path]) -> None:
 
 def _f(value) -> str:
     return "–" if value is None else f"{value:.1f}"
+
+
+EPILOG = """\
+examples:
+  oracle-grasp rereason out/demo-*/cell.mcap --oracle annotation          # the method's ceiling on the same frames
+  oracle-grasp rereason cell.mcap --oracle openai --base-url http://gpu:8000/v1 --model NAME --prompts mine.json
+  oracle-grasp rereason cam_000.mcap cam_001.mcap --fail-over 20           # CI gate: exit 1 when a grasp moves > 20 mm
+
+For every recorded request the method runs on the frame the recorded grasp names, with the request's own
+options and the method the recorded grasp names (--method paper|refined [--without ...] sets another); the table
+sets recorded against new: refined pixel p*, angle, depth, status, the distance between the two grasps (px, and
+mm between their points), queries and time. Simulated recordings hold the scene, so both are also scored against
+its annotations. Writes OUT/rereason.json, OUT/rereason.md and OUT/sheet.png (recorded | new overlays of the
+requests that moved most). Exit 0 done, 1 --fail-over tripped (a grasp moved more than MM or was lost), 2 bad
+input, 3 the oracle answered no request.
+"""
+
+
+def build_parser(side) -> argparse.ArgumentParser:
+    p = OneLineParser(prog=PROG, description="Run the method again on recorded frames and compare the grasps.",
+                epilog=EPILOG + side.KEY_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    side.add_arguments(p)
+    p.add_argument("-v", "--verbose", action="store_true", help="log what the oracle does (retries, replies)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from shared.cell.demo import default_out
+
+    side = method_side()
+    args = build_parser(side).parse_args(argv)
+    # Oracle retries log warnings; without -v only the results and error lines show.
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR, format="%(name)s: %(message)s")
+    try:
+        config = config_from_args(args, default_out=default_out("rereason"))
+        with side.from_args(args) as reasoner:
+            return rereason(config, reasoner)
+    except OracleGraspError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 2
