@@ -3,6 +3,7 @@ split and ``.active`` naming."""
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from mcap.reader import make_reader
 
 from shared import codec
 from shared.images import encode_depth, encode_rgb
-from shared.messages import ArmState, Header, Pose, SimState, replace
+from shared.messages import ArmCommand, ArmState, Header, Pose, SimState, replace
 from shared.recording.cli import mcap_main
 from shared.recording.writer import RecordingWriter, WriterConfig
 from tests.helpers.samples import INTR, POSE, all_messages, rgbd_frame
@@ -105,13 +106,10 @@ def test_writer_refuses_to_overwrite(tmp_path):
 
 def protobuf_decoder(schema):
     """A decoder built from the file's own FileDescriptorSet: what any protobuf reader does."""
-    descriptor_pb2 = pytest.importorskip("google.protobuf.descriptor_pb2")
-    from google.protobuf import descriptor_pool, message_factory
+    pytest.importorskip("google.protobuf.descriptor_pb2")
+    from tests.helpers.foxglove_client import protobuf_decoder as from_descriptor_set
 
-    pool = descriptor_pool.DescriptorPool()
-    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
-        pool.Add(file)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString
+    return from_descriptor_set(schema.name, schema.data)
 
 
 def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):
@@ -122,6 +120,8 @@ def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):
     grasp = next(m for m in all_messages() if m.SCHEMA == "oracle.Grasp")
     state = ArmState(header=Header(stamp_ns=3 * S), arm="panda", q=tuple(0.1 * i for i in range(7)),
                      dq=(0.5,) * 7, gripper_width_m=0.06, T_world_ee=Pose(p=(0.4, 0.1, 0.3)))
+    plan = next(m for m in all_messages() if m.SCHEMA == "oracle.Trajectory")
+    result = next(m for m in all_messages() if m.SCHEMA == "oracle.PickResult")
     source = tmp_path / "cell.mcap"
     with RecordingWriter(WriterConfig(path=source)) as writer:
         write(writer, "oracle/camera/overhead/rgbd", rgbd_frame(), T0)
@@ -129,6 +129,9 @@ def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):
         write(writer, "oracle/grasp/overhead", grasp, T0 + 2)
         write(writer, "oracle/arm/panda/state", state, T0 + 3)
         write(writer, "oracle/sim/cell/state", SimState(header=Header(), world="cell", model_id="m", qpos=np.zeros(3)), T0 + 4)
+        write(writer, "oracle/arm/panda/trajectory", plan, T0 + 7)
+        write(writer, "oracle/arm/panda/result", result, T0 + 8)
+        write(writer, "oracle/arm/panda/command", ArmCommand(header=Header(), command="reset", seed=4), T0 + 9)
         writer.write("oracle/viz/overhead/grasp", cv2.imencode(".jpg", rgb)[1].tobytes(), encoding="image/jpeg",
                      log_time_ns=T0 + 5, publish_time_ns=T0 + 5)
         writer.write("oracle/grasp/overhead", b"\x00garbage", encoding="application/msgpack;oracle.Grasp/1",
@@ -145,10 +148,14 @@ def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):
     with open(out, "rb") as stream:
         reader = make_reader(stream)
         for schema, channel, message in reader.iter_messages(log_time_order=True):
-            assert schema.encoding == "protobuf" and schema.name.startswith("foxglove.")
-            assert channel.message_encoding == "protobuf"
-            decoded.setdefault(channel.topic, []).append((schema.name, protobuf_decoder(schema)(message.data),
-                                                          message.log_time))
+            if channel.message_encoding == "json":  # plot data: JSON with a JSON Schema
+                assert schema.encoding == "jsonschema" and json.loads(schema.data)["title"] == schema.name
+                value = json.loads(message.data)
+            else:
+                assert schema.encoding == "protobuf" and schema.name.startswith("foxglove.")
+                assert channel.message_encoding == "protobuf"
+                value = protobuf_decoder(schema)(message.data)
+            decoded.setdefault(channel.topic, []).append((schema.name, value, message.log_time))
     schemas = {topic: items[0][0] for topic, items in decoded.items()}
     assert schemas == {
         "/oracle/camera/overhead/rgbd/rgb": "foxglove.RawImage", "/oracle/camera/overhead/rgbd/depth": "foxglove.RawImage",
@@ -157,6 +164,8 @@ def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):
         "/oracle/camera/hand/rgbd/calibration": "foxglove.CameraCalibration",
         "/tf": "foxglove.FrameTransforms", "/oracle/grasp/overhead/annotations": "foxglove.ImageAnnotations",
         "/oracle/arm/panda/state/joints": "foxglove.JointStates", "/oracle/viz/overhead/grasp": "foxglove.CompressedImage",
+        "/oracle/grasp/overhead/pose": "foxglove.PoseInFrame", "/log": "foxglove.Log",
+        "/oracle/arm/panda/trajectory/plan": "oracle.TrajectoryPlot",
     }
     frame = rgbd_frame()
     _, raw, log_time = decoded["/oracle/camera/overhead/rgbd/rgb"][0]
@@ -177,6 +186,16 @@ def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):
     assert [j.position for j in joints.joints] == pytest.approx([*state.q, 0.03, 0.03])
     transforms = {t.child_frame_id: t for _, msg, _ in decoded["/tf"] for t in msg.transforms}
     assert set(transforms) == {"overhead", "overhead_optical", "hand", "hand_optical", "grasp_hand", "panda_ee"}
+    target = transforms["grasp_hand"]  # the grasp's own frame: at p_camera, x turned onto the image axis
+    assert target.parent_frame_id == "hand_optical"
+    assert (target.translation.x, target.translation.y, target.translation.z) == pytest.approx(grasp.p_camera)
+    assert 2 * np.arctan2(target.rotation.z, target.rotation.w) == pytest.approx(grasp.angle_rad)
+    _, pose, _ = decoded["/oracle/grasp/overhead/pose"][0]
+    assert pose.frame_id == "hand_optical" and pose.pose.position.z == pytest.approx(grasp.p_camera[2])
+    _, plot, _ = decoded["/oracle/arm/panda/trajectory/plan"][0]
+    assert plot["t_s"] == pytest.approx(list(plan.t_s)) and plot["joint7"] == pytest.approx(list(plan.q[:, 6]))
+    lines = [m.message for _, m, _ in decoded["/log"]]
+    assert lines == ["pick succeeded: mug, lifted 10.0 cm [request r-1]", "command reset, object random, seed 4"]
     cam = transforms["overhead"]
     assert (cam.translation.x, cam.translation.y, cam.translation.z) == POSE.p
     assert (cam.rotation.w, cam.rotation.x, cam.rotation.y, cam.rotation.z) == POSE.q_wxyz

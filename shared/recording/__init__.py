@@ -8,7 +8,7 @@ that replay puts back exactly what was on the wire.
 Modules: :mod:`.writer` (crash-safe file writing), :mod:`.recorder` (Zenoh →
 writer), :mod:`.replay` (file → Zenoh, timed by :mod:`.clock`, driven from
 :mod:`.terminal`), :mod:`.recover` (truncated files → indexed files),
-:mod:`.info`, :mod:`.export_foxglove` (with :mod:`.foxglove_convert`),
+:mod:`.info`, :mod:`.export_foxglove` (conversions in :mod:`shared.foxglove_bridge`),
 :mod:`.filters` (key include/exclude), :mod:`.well_known` (names shared by
 all of them), :mod:`.errors`, :mod:`.cli`.
 """

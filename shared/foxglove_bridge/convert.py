@@ -3,6 +3,9 @@
 Conventions: each image has the frame ``{camera}_optical`` (OpenCV: x right,
 y down, z forward), a child of ``{camera}`` (MuJoCo: looks along −z, +y up)
 rotated by π about x; camera and gripper poses are transforms from ``world``.
+A grasp is the frame ``grasp_{camera}``, a child of the optical frame: origin
+at the grasp point, x along the grasp axis in the image plane (the fingers
+close along y), z along the camera ray (the approach).
 Message timestamps are the headers' ``stamp_ns`` (world time), so grasp
 annotations carry the time of the frame they were computed on and Foxglove
 draws them over that frame.
@@ -13,9 +16,12 @@ from __future__ import annotations
 import math
 
 import foxglove.messages as fm
+import numpy as np
 
 from shared.images import decode_depth_m
-from shared.messages import RAW_IMAGE_BYTES_PER_PIXEL, ArmState, Grasp, Image, Pose, RgbdFrame
+from shared.messages import (
+    RAW_IMAGE_BYTES_PER_PIXEL, ArmCommand, ArmState, Grasp, Image, PickResult, Pose, RgbdFrame, Trajectory,
+)
 
 WORLD_FRAME = "world"
 # MuJoCo camera frame → optical frame: π about x, as (x, y, z, w).
@@ -71,13 +77,16 @@ def transform(pose: Pose, *, parent: str, child: str, stamp_ns: int) -> fm.Frame
                              rotation=fm.Quaternion(x=x, y=y, z=z, w=w))
 
 
-def camera_transforms(frame: RgbdFrame) -> fm.FrameTransforms:
-    stamp = frame.header.stamp_ns
-    optical = fm.FrameTransform(timestamp=timestamp(stamp), parent_frame_id=frame.camera,
-                                child_frame_id=optical_frame(frame.camera),
+def camera_transforms(camera: str, T_world_camera: Pose, *, stamp_ns: int) -> fm.FrameTransforms:
+    """``world`` → ``{camera}`` → ``{camera}_optical``: from a frame, or from the frame a grasp names."""
+    return fm.FrameTransforms(transforms=_camera_chain(camera, T_world_camera, stamp_ns=stamp_ns))
+
+
+def _camera_chain(camera: str, T_world_camera: Pose, *, stamp_ns: int) -> list[fm.FrameTransform]:
+    optical = fm.FrameTransform(timestamp=timestamp(stamp_ns), parent_frame_id=camera,
+                                child_frame_id=optical_frame(camera),
                                 translation=fm.Vector3(x=0.0, y=0.0, z=0.0), rotation=_OPTICAL)
-    return fm.FrameTransforms(transforms=[
-        transform(frame.T_world_camera, parent=WORLD_FRAME, child=frame.camera, stamp_ns=stamp), optical])
+    return [transform(T_world_camera, parent=WORLD_FRAME, child=camera, stamp_ns=stamp_ns), optical]
 
 
 def joint_states(state: ArmState) -> fm.JointStates:
@@ -122,15 +131,88 @@ def grasp_annotations(grasp: Grasp) -> fm.ImageAnnotations:
     return fm.ImageAnnotations(timestamp=ts, circles=circles, points=points, texts=[text])
 
 
+def grasp_frame(camera: str) -> str:
+    return f"grasp_{camera}"
+
+
+def _grasp_in_optical(grasp: Grasp) -> tuple[fm.Vector3, fm.Quaternion]:
+    # A turn of angle_rad about the optical z axis takes x onto the image axis (cos a, sin a, 0).
+    half = grasp.angle_rad / 2
+    p = grasp.p_camera
+    return fm.Vector3(x=p[0], y=p[1], z=p[2]), fm.Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+
+
 def grasp_transforms(grasp: Grasp) -> fm.FrameTransforms:
-    """The grasp point in the world as frame ``grasp_{camera}`` (position only:
-    the image angle is not a world orientation)."""
-    p = grasp.p_world
-    target = fm.FrameTransform(timestamp=timestamp(grasp.frame.header.stamp_ns), parent_frame_id=WORLD_FRAME,
-                               child_frame_id=f"grasp_{grasp.frame.camera}",
-                               translation=fm.Vector3(x=p[0], y=p[1], z=p[2]),
-                               rotation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
-    return fm.FrameTransforms(transforms=[target])
+    """The grasp as frame ``grasp_{camera}`` under the optical frame, with the
+    camera's own transforms at the grasp's frame time (so the pose resolves
+    even when no camera frame is shown)."""
+    ref = grasp.frame
+    stamp = ref.header.stamp_ns
+    translation, rotation = _grasp_in_optical(grasp)
+    target = fm.FrameTransform(timestamp=timestamp(stamp), parent_frame_id=optical_frame(ref.camera),
+                               child_frame_id=grasp_frame(ref.camera), translation=translation, rotation=rotation)
+    return fm.FrameTransforms(transforms=[*_camera_chain(ref.camera, ref.T_world_camera, stamp_ns=stamp), target])
+
+
+def grasp_pose(grasp: Grasp) -> fm.PoseInFrame:
+    """The grasp as a 3-D pose in the optical frame (an arrow along x in Foxglove's 3D panel)."""
+    position, orientation = _grasp_in_optical(grasp)
+    return fm.PoseInFrame(timestamp=timestamp(grasp.frame.header.stamp_ns), frame_id=optical_frame(grasp.frame.camera),
+                          pose=fm.Pose(position=position, orientation=orientation))
+
+
+def pick_log(result: PickResult) -> fm.Log:
+    """A pick result as one log line: info when it succeeded, warning when it
+    failed or was refused, error when the arm failed."""
+    level = fm.LogLevel.Info if result.success else (
+        fm.LogLevel.Error if result.status == "error" else fm.LogLevel.Warning)
+    line = f"pick {result.status}"
+    if result.object_name:
+        line += f": {result.object_name}"
+    if result.success or result.lift_height_m > 0:
+        line += f", lifted {result.lift_height_m * 100:.1f} cm"
+    if result.reason:
+        line += f" ({result.reason})"
+    if result.request_id:
+        line += f" [request {result.request_id}]"
+    return fm.Log(timestamp=timestamp(result.header.stamp_ns), level=level, message=line, name=result.arm)
+
+
+def command_log(command: ArmCommand, *, arm: str) -> fm.Log:
+    """A command sent to an arm, as one log line (who moved the arm, and why)."""
+    words = [f"command {command.command}"]
+    if command.command in ("reset", "auto"):
+        words.append(f"object {command.object_name or 'random'}, seed {command.seed if command.seed >= 0 else 'next'}")
+    if command.command == "auto":
+        words.append(f"{command.count} picks")
+    if command.command in ("pick", "auto"):
+        words.append(f"camera {command.camera}")
+    return fm.Log(timestamp=timestamp(command.header.stamp_ns), level=fm.LogLevel.Info,
+                  message=", ".join(words), name=arm)
+
+
+# JSON Schema of :func:`trajectory_plot`: one array per joint, for Foxglove's Plot panel.
+TRAJECTORY_PLOT_SCHEMA = {
+    "title": "oracle.TrajectoryPlot", "type": "object",
+    "properties": {
+        "arm": {"type": "string"}, "request_id": {"type": "string"},
+        "segments": {"type": "array", "items": {"type": "string"}}, "duration_s": {"type": "number"},
+        "t_s": {"type": "array", "items": {"type": "number"}},
+        "gripper_width_m": {"type": "array", "items": {"type": "number"}},
+        **{f"joint{i}": {"type": "array", "items": {"type": "number"}} for i in range(1, 8)},
+    },
+}
+
+
+def trajectory_plot(plan: Trajectory) -> dict:
+    """The planned trajectory as plain JSON: ``t_s`` and one array per joint
+    (rad), e.g. ``/…/trajectory/plan.joint4[:]`` against ``.t_s[:]``."""
+    out = {"arm": plan.arm, "request_id": plan.request_id, "segments": list(plan.segments),
+           "duration_s": float(plan.duration_s), "t_s": np.asarray(plan.t_s, dtype=float).tolist(),
+           "gripper_width_m": np.asarray(plan.gripper_width_m, dtype=float).tolist()}
+    for i in range(plan.q.shape[1]):
+        out[f"joint{i + 1}"] = np.asarray(plan.q[:, i], dtype=float).tolist()
+    return out
 
 
 def _segment(u: float, v: float, dx: float, dy: float, half: float, ts: fm.Timestamp, colour: fm.Color):
