@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("reasoner_agent.predict", "run ORACLE-Grasp on image files"),
     "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
     "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
+    "view": ("shared.clients.view_cli", "serve the cell live to Foxglove over its WebSocket protocol"),
 }
 
 

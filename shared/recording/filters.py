@@ -40,6 +40,22 @@ class KeyFilter:
         return included and not any(expr.intersects(key) for expr in self._exclude)
 
 
+class FirstMatch:
+    """Overlapping subscriptions deliver a sample once each: the first
+    expression that matches a key owns it, the others let it pass."""
+
+    def __init__(self, exprs: tuple[str, ...]) -> None:
+        self._exprs = parse_key_expressions(exprs, what="key")
+        self._owner: dict[str, int] = {}
+
+    def owns(self, index: int, key: str) -> bool:
+        """Whether subscription ``index`` (into ``exprs``) handles ``key``."""
+        owner = self._owner.get(key)
+        if owner is None:
+            owner = self._owner[key] = next(i for i, e in enumerate(self._exprs) if e.intersects(key))
+        return owner == index
+
+
 def without_covered(exprs: tuple[str, ...]) -> tuple[str, ...]:
     """Drop expressions that another one in the list already includes
     (``oracle/camera/**`` under ``oracle/**``), keeping the first of equals."""

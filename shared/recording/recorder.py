@@ -20,7 +20,7 @@ import msgpack
 import zenoh
 
 from shared.errors import ConfigError
-from shared.recording.filters import KeyFilter, parse_key_expressions, without_covered
+from shared.recording.filters import FirstMatch, KeyFilter, parse_key_expressions, without_covered
 from shared.recording.writer import RecordingWriter
 
 log = logging.getLogger("oracle.recorder")
@@ -93,8 +93,7 @@ class Recorder:
         self.config = config
         self._filter = KeyFilter(exclude=config.exclude)
         self._keys = without_covered(config.keys)
-        self._exprs = parse_key_expressions(self._keys, what="key")
-        self._owner: dict[str, int] = {}
+        self._first_match = FirstMatch(self._keys)
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._written = threading.Condition()
@@ -121,11 +120,7 @@ class Recorder:
     def _callback(self, index: int):
         def on_sample(sample: zenoh.Sample) -> None:
             key = str(sample.key_expr)
-            owner = self._owner.get(key)
-            if owner is None:
-                # Overlapping subscriptions deliver a sample once each: the first one records it.
-                owner = self._owner[key] = next(i for i, e in enumerate(self._exprs) if e.intersects(key))
-            if owner != index:
+            if not self._first_match.owns(index, key):
                 return
             if not self._filter.accepts(key):
                 with self._lock:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import socket
 import struct
 import threading
 import time
@@ -56,8 +57,10 @@ class FoxgloveClient:
     (or those ``topics`` names) and keeps what arrives; ``read_delay_s`` makes
     it a slow viewer (a pause after each message it reads)."""
 
-    def __init__(self, url: str, *, topics: set[str] | None = None, read_delay_s: float = 0.0) -> None:
+    def __init__(self, url: str, *, topics: set[str] | None = None, read_delay_s: float = 0.0,
+                 receive_buffer_bytes: int | None = None) -> None:
         self.url, self.wanted, self.read_delay_s = url, topics, read_delay_s
+        self.receive_buffer_bytes = receive_buffer_bytes
         self.state = ViewerState()
         self.subprotocol: str | None = None
         self._cond = threading.Condition()
@@ -103,7 +106,9 @@ class FoxgloveClient:
 
     async def _session(self) -> None:
         self._closing = asyncio.Event()
-        async with websockets.connect(self.url, subprotocols=SUBPROTOCOLS, max_size=None) as ws:
+        # max_queue: a viewer that stops reading stops the socket too (the library pauses it), as a hung app would.
+        async with websockets.connect(self.url, subprotocols=SUBPROTOCOLS, max_size=None, max_queue=4,
+                                      close_timeout=1, sock=self._socket()) as ws:
             self.subprotocol = ws.subprotocol
             reader = asyncio.ensure_future(self._read(ws))
             closing = asyncio.ensure_future(self._closing.wait())
@@ -111,6 +116,16 @@ class FoxgloveClient:
             reader.cancel()
             if reader.done() and not reader.cancelled() and reader.exception():
                 raise reader.exception()
+
+    def _socket(self) -> socket.socket:
+        # A small receive buffer: what a slow link holds, so that a slow viewer's backlog is the server's.
+        host, port = self.url.removeprefix("ws://").rsplit(":", 1)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        if self.receive_buffer_bytes:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.receive_buffer_bytes)
+        sock.connect((host, int(port.split("/")[0])))
+        sock.setblocking(False)
+        return sock
 
     async def _read(self, ws) -> None:
         next_id = 0

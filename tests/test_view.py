@@ -1,0 +1,267 @@
+"""``oracle-grasp view`` against an independent Foxglove WebSocket client
+(tests/helpers/foxglove_client.py, written from the protocol) over real
+WebSockets and real Zenoh sessions on loopback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+import zenoh
+
+from shared import codec
+from shared.clients.view import View, ViewConfig
+from shared.clients.view_cli import main as view_main
+from shared.keys import Keys
+from shared.messages import ArmCommand, ArmState, Header, Image, Pose, RgbdFrame, replace
+from shared.session import ZenohSettings, open_session
+from tests.conftest import REPO, agent_env, free_port
+from tests.helpers.foxglove_client import FoxgloveClient
+from tests.helpers.samples import INTR, POSE, all_messages, rgbd_frame
+
+KEYS = Keys()
+FRAME_KEY = KEYS.camera_rgbd("overhead")
+
+
+@pytest.fixture
+def bus():
+    """Two peer sessions on loopback: ``cell`` (the publishers) and ``view`` (the view's own)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with open_session(ZenohSettings(listen=(endpoint,))) as cell, \
+            open_session(ZenohSettings(connect=(endpoint,))) as view:
+        yield cell, view, endpoint
+
+
+def put(session: zenoh.Session, key: str, msg) -> None:
+    session.put(key, codec.encode(msg), encoding=codec.zenoh_encoding(msg))
+
+
+def frame(seq: int, *, width: int = 64, height: int = 48) -> RgbdFrame:
+    rgb = np.full((height, width, 3), seq % 256, np.uint8)
+    depth = np.full((height, width), 0.5 + seq * 1e-3, np.float32)
+    return RgbdFrame(header=Header(seq=seq, stamp_ns=seq * 33_000_000, wall_ns=time.time_ns()), camera="overhead",
+                     world="cell", intrinsics=INTR, T_world_camera=POSE,
+                     rgb=Image(encoding="rgb8", width=width, height=height, data=rgb.tobytes()),
+                     depth=Image(encoding="depth_f32_m", width=width, height=height, data=depth.tobytes()))
+
+
+EXPECTED_SCHEMAS = {
+    "/oracle/camera/overhead/rgbd/rgb": ("foxglove.RawImage", "protobuf"),
+    "/oracle/camera/overhead/rgbd/depth": ("foxglove.RawImage", "protobuf"),
+    "/oracle/camera/overhead/rgbd/calibration": ("foxglove.CameraCalibration", "protobuf"),
+    "/oracle/viz/overhead/grasp": ("foxglove.CompressedImage", "protobuf"),
+    "/oracle/grasp/overhead/annotations": ("foxglove.ImageAnnotations", "protobuf"),
+    "/oracle/grasp/overhead/pose": ("foxglove.PoseInFrame", "protobuf"),
+    "/oracle/arm/panda/state/joints": ("foxglove.JointStates", "protobuf"),
+    "/oracle/arm/panda/trajectory/plan": ("oracle.TrajectoryPlot", "json"),
+    "/tf": ("foxglove.FrameTransforms", "protobuf"),
+    "/log": ("foxglove.Log", "protobuf"),
+}
+
+
+def test_every_stream_is_advertised_with_foxglove_schemas_and_decodes(bus):
+    cell, session, _ = bus
+    first = {}
+    for m in all_messages():
+        first.setdefault(m.SCHEMA, m)
+    grasp, plan, result = first["oracle.Grasp"], first["oracle.Trajectory"], first["oracle.PickResult"]
+    state = ArmState(header=Header(stamp_ns=7), arm="panda", q=tuple(0.1 * i for i in range(7)), gripper_width_m=0.08,
+                     T_world_ee=Pose(p=(0.4, 0.1, 0.3)))
+    overlay = cv2.imencode(".jpg", np.zeros((48, 64, 3), np.uint8))[1].tobytes()
+    with View(session, config=ViewConfig(port=0, max_image_rate_hz=0), keys=KEYS) as view, \
+            FoxgloveClient(f"ws://127.0.0.1:{view.port}") as viewer:
+        def put_all() -> None:  # a topic is advertised by its first message: put until every one has arrived
+            put(cell, FRAME_KEY, rgbd_frame())
+            put(cell, KEYS.grasp("overhead"), grasp)
+            put(cell, KEYS.arm_state("panda"), state)
+            put(cell, KEYS.arm_trajectory("panda"), plan)
+            put(cell, KEYS.arm_result("panda"), result)
+            put(cell, KEYS.arm_command("panda"), ArmCommand(header=Header(), command="home"))
+            cell.put(KEYS.viz_grasp("overhead"), overlay, encoding="image/jpeg")
+            cell.put(KEYS.grasp("overhead"), b"\x00not msgpack", encoding=codec.zenoh_encoding(grasp))
+
+        state_seen = wait_while_putting(viewer, put_all, lambda s: set(EXPECTED_SCHEMAS) <= set(s.messages))
+        assert viewer.subprotocol == "foxglove.sdk.v1"
+        assert state_seen.server_info["name"] == "oracle-grasp"
+        for topic, (schema, encoding) in EXPECTED_SCHEMAS.items():
+            channel = state_seen.channels[topic]
+            assert (channel["schemaName"], channel["encoding"]) == (schema, encoding), topic
+        assert view.stats.converted.malformed >= 1  # the garbage grasp: counted, and the view went on
+
+    got = {topic: items[-1].message for topic, items in state_seen.messages.items()}
+    raw = got["/oracle/camera/overhead/rgbd/rgb"]
+    assert (raw.width, raw.height, raw.encoding, raw.data) == (64, 48, "rgb8", rgbd_frame().rgb.data)
+    assert raw.frame_id == "overhead_optical"
+    depth = np.frombuffer(got["/oracle/camera/overhead/rgbd/depth"].data, "<f4")
+    assert depth[1] == pytest.approx(0.75)
+    assert got["/oracle/viz/overhead/grasp"].data == overlay
+    annotations = got["/oracle/grasp/overhead/annotations"]
+    assert (annotations.circles[1].position.x, annotations.circles[1].position.y) == grasp.refined_pixel
+    pose = got["/oracle/grasp/overhead/pose"]
+    assert (pose.frame_id, pose.pose.position.z) == ("hand_optical", pytest.approx(grasp.p_camera[2]))
+    joints = got["/oracle/arm/panda/state/joints"]
+    assert [j.position for j in joints.joints] == pytest.approx([*state.q, 0.04, 0.04])
+    assert got["/oracle/arm/panda/trajectory/plan"]["joint1"] == pytest.approx(list(plan.q[:, 0]))
+    lines = {item.message.message for item in state_seen.messages["/log"]}
+    assert {"pick succeeded: mug, lifted 10.0 cm [request r-1]", "command home"} <= lines
+    children = {t.child_frame_id for item in state_seen.messages["/tf"] for t in item.message.transforms}
+    assert {"overhead", "overhead_optical", "grasp_hand", "panda_ee"} <= children
+
+
+def wait_while_putting(viewer: FoxgloveClient, put_all, predicate, timeout_s: float = 10.0):
+    deadline = time.monotonic() + timeout_s
+    while True:
+        put_all()
+        try:
+            return viewer.wait_for(predicate, timeout_s=0.2)
+        except TimeoutError:
+            if time.monotonic() > deadline:
+                raise
+
+
+class Camera:
+    """Puts frames at ``rate_hz`` from a thread of its own, as the camera agent does
+    (a declared publisher, congestion control DROP), and keeps the times it made."""
+
+    def __init__(self, session: zenoh.Session, *, rate_hz: float, frames: int, size=(320, 240)) -> None:
+        self._pub = session.declare_publisher(FRAME_KEY, congestion_control=zenoh.CongestionControl.DROP)
+        self._encoding = codec.zenoh_encoding(frame(0))
+        self.rate_hz, self.frames, self.size = rate_hz, frames, size
+        self.put_times: list[float] = []
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> "Camera":
+        self._thread.start()
+        return self
+
+    def join(self) -> None:
+        self._thread.join(30)
+        self._pub.undeclare()
+
+    def achieved_hz(self) -> float:
+        return (len(self.put_times) - 1) / (self.put_times[-1] - self.put_times[0])
+
+    def _run(self) -> None:
+        start = time.monotonic()
+        for i in range(self.frames):
+            # A camera's clock, not a synchronisation: the next frame is due at start + i / rate.
+            delay = start + i / self.rate_hz - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            payload = codec.encode(frame(i + 1, width=self.size[0], height=self.size[1]))  # pixels = its number
+            self._pub.put(payload, encoding=self._encoding)
+            self.put_times.append(time.monotonic())
+
+
+def test_images_keep_the_camera_rate_and_a_slow_stalled_or_vanished_viewer_never_slows_the_cell(bus):
+    cell, session, endpoint = bus
+    rgb_topic = "/oracle/camera/overhead/rgbd/rgb"
+    rate_hz, frames = 30.0, 90
+    reasoner_got = []  # another subscriber of the same frames, on its own session: the rest of the cell
+    with open_session(ZenohSettings(connect=(endpoint,))) as other:
+        other.declare_subscriber(FRAME_KEY, lambda s: reasoner_got.append(time.monotonic()))
+        with View(session, config=ViewConfig(port=0, max_image_rate_hz=0, backlog=8), keys=KEYS) as view:
+            url = f"ws://127.0.0.1:{view.port}"
+            # A frame advertises the topics; the first puts can precede the view's subscription reaching the cell.
+            put_until(lambda: put(cell, FRAME_KEY, frame(0, width=320, height=240)),
+                      lambda: view.stats.converted.exported[rgb_topic] > 0)
+            with FoxgloveClient(url, topics={rgb_topic}) as fast, \
+                    FoxgloveClient(url, topics={rgb_topic}, read_delay_s=0.1,
+                                   receive_buffer_bytes=64 * 1024) as slow, \
+                    FoxgloveClient(url, read_delay_s=3600.0) as stalled:  # reads one message, then never again
+                leaving = FoxgloveClient(url, topics={rgb_topic}).__enter__()
+                for viewer in (fast, slow, stalled, leaving):
+                    viewer.wait_for(lambda s: rgb_topic in s.channels)
+                wait_until(lambda: view.viewers() == 4)
+                base = view.mailbox.received[FRAME_KEY]
+                camera = Camera(cell, rate_hz=rate_hz, frames=frames).start()
+                leaving.wait_for(lambda s: len(s.messages[rgb_topic]) >= 5)
+                leaving.__exit__(None, None, None)  # a viewer closes Foxglove mid-stream
+                camera.join()
+                last = lambda s: any(r.message.data[0] == frames for r in s.messages[rgb_topic])  # noqa: E731
+                fast.wait_for(last)
+                slow.wait_for(last)  # the newest frame always comes through: the server drops the oldest
+                received = view.mailbox.received[FRAME_KEY] - base
+    # The cell's side: the camera kept its rate, every frame reached the view's session and the other subscriber.
+    assert camera.achieved_hz() == pytest.approx(rate_hz, rel=0.1)
+    assert received >= 0.95 * frames and len(reasoner_got) >= 0.95 * frames
+    # The fast viewer: the camera's rate, minus what the view skipped to stay current.
+    fast_times = [r.arrived_s for r in fast.state.messages[rgb_topic]]
+    assert len(fast_times) >= 0.8 * frames
+    assert (len(fast_times) - 1) / (fast_times[-1] - fast_times[0]) == pytest.approx(rate_hz, rel=0.25)
+    # The slow one (10 messages/s) lost frames it could not take (the server dropped its oldest), and only it did.
+    slow_numbers = {r.message.data[0] for r in slow.state.messages[rgb_topic]} & set(range(1, frames + 1))
+    assert len(slow_numbers) < 0.8 * frames
+
+
+def test_the_command_serves_only_the_streams_asked_for_at_the_rate_asked_for(bus, capsys):
+    cell, session, endpoint = bus
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shared.cli", "view", "--port", "0", "--connect", endpoint, "-q",
+         "--keys", "oracle/camera/**", "oracle/arm/**", "--exclude", "oracle/arm/*/state", "--no-depth",
+         "--max-image-rate", "5"],
+        cwd=REPO, env=agent_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()  # blocks until the view is up (or EOF if it died)
+        assert line.startswith("view ready: in Foxglove, Open connection → Foxglove WebSocket → ws://127.0.0.1:"), \
+            line + proc.stderr.read()
+        url = line.split()[-1]
+        rgb_topic = "/oracle/camera/overhead/rgbd/rgb"
+        grasp = next(m for m in all_messages() if m.SCHEMA == "oracle.Grasp")
+        state = ArmState(header=Header(), arm="panda", q=(0.0,) * 7)
+
+        def put_each() -> None:  # kept out: grasps (--keys) and arm states (--exclude)
+            for key, msg in ((FRAME_KEY, frame(0)), (KEYS.grasp("overhead"), grasp), (KEYS.arm_state("panda"), state),
+                             (KEYS.arm_command("panda"), ArmCommand(header=Header(), command="home"))):
+                put(cell, key, msg)
+
+        with FoxgloveClient(url) as viewer:
+            wait_while_putting(viewer, put_each, lambda s: rgb_topic in s.messages and "/log" in s.messages)
+            before = len(viewer.state.messages[rgb_topic])
+            camera = Camera(cell, rate_hz=30.0, frames=45, size=(64, 48)).start()
+            camera.join()
+            # The view handles samples in arrival order: once a later command's line is shown, so are the frames.
+            put(cell, KEYS.arm_command("panda"), ArmCommand(header=Header(), command="stop"))
+            viewer.wait_for(lambda s: any(r.message.message == "command stop" for r in s.messages["/log"]))
+            shown = len(viewer.state.messages[rgb_topic]) - before
+            topics = set(viewer.state.channels)
+        assert topics == {rgb_topic, "/oracle/camera/overhead/rgbd/calibration", "/tf", "/log"}
+        span_s = camera.put_times[-1] - camera.put_times[0]
+        assert 0.5 * 5 * span_s <= shown <= 5 * span_s + 2  # 5 Hz of a 30 Hz camera
+    finally:
+        proc.terminate()
+        out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+
+
+def test_a_port_in_use_is_one_line_and_exit_2(bus, capsys):
+    _, session, endpoint = bus
+    with View(session, config=ViewConfig(port=0), keys=KEYS) as view:
+        port = view.port
+        rc = view_main(["--port", str(port), "--connect", endpoint, "-q", "--duration", "5"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err == f"oracle-grasp view: port {port} is in use on 127.0.0.1 (another view?): choose another --port\n"
+
+
+def put_until(put_once, condition, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError("the view never showed what was put")
+        put_once()
+        time.sleep(0.02)  # the next put, not a wait for anything: the condition is what is awaited
+
+
+def wait_until(condition, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError("condition not met in time")
+        time.sleep(0.01)  # polling a counter the server updates; no event to wait on
