@@ -11,6 +11,7 @@ import threading
 import time
 
 import cv2
+import mujoco
 import numpy as np
 import pytest
 import zenoh
@@ -198,6 +199,29 @@ def test_images_keep_the_camera_rate_and_a_slow_stalled_or_vanished_viewer_never
     # The slow one (10 messages/s) lost frames it could not take (the server dropped its oldest), and only it did.
     slow_numbers = {r.message.data[0] for r in slow.state.messages[rgb_topic]} & set(range(1, frames + 1))
     assert len(slow_numbers) < 0.8 * frames
+
+
+def test_the_scene_shows_as_3d_primitives_and_the_bodies_as_transforms(bus):
+    from arm_agent.world import World
+
+    cell, session, _ = bus
+    world = World(seed=0)
+    model, state = world.to_sim_model("cell"), world.to_sim_state("cell")
+    with View(session, config=ViewConfig(port=0, scene=True), keys=KEYS) as view, \
+            FoxgloveClient(f"ws://127.0.0.1:{view.port}", topics={"/scene", "/tf"}) as viewer:
+        def put_both() -> None:  # the arm puts its model once per scene, then states
+            put(cell, KEYS.sim_model("cell"), model)
+            put(cell, KEYS.sim_state("cell"), state)
+
+        seen = wait_while_putting(viewer, put_both, lambda s: s.messages["/scene"] and s.messages["/tf"])
+    assert (seen.channels["/scene"]["schemaName"], seen.channels["/scene"]["encoding"]) == \
+        ("foxglove.SceneUpdate", "protobuf")
+    entity = seen.messages["/scene"][-1].message.entities[0]
+    assert entity.frame_id == "world" and len(entity.cubes) + len(entity.cylinders) + len(entity.spheres) >= 10
+    bodies = {t.child_frame_id: t for t in seen.messages["/tf"][-1].message.transforms}
+    hand = bodies["cell/hand"]
+    p_hand = world.data.xpos[mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "hand")]
+    assert (hand.translation.x, hand.translation.y, hand.translation.z) == pytest.approx(tuple(p_hand), abs=1e-6)
 
 
 def test_the_command_serves_only_the_streams_asked_for_at_the_rate_asked_for(bus, capsys):

@@ -153,6 +153,9 @@ class View:
         self._worker.start()
         for index, expr in enumerate(self._exprs):
             self._subscribers.append(self._session.declare_subscriber(expr, self._callback(index)))
+        if self._scene is not None:
+            # The arm puts its model once per scene: a view started later asks for the current one.
+            self._session.get(self._keys.sim_model(), self._on_model_reply, timeout=5.0)
         log.info("view on ws://%s:%d, showing %s%s", self.config.host, self.port, ", ".join(self._exprs),
                  f" except {', '.join(self.config.exclude)}" if self.config.exclude else "")
         return self
@@ -187,8 +190,6 @@ class View:
 
     def _run(self) -> None:
         next_status = time.monotonic() + self.config.status_interval_s
-        if self._scene is not None:
-            self._fetch_models()
         while not self._stopping.is_set():
             for sample in self._mailbox.take(timeout_s=0.5):
                 self._show(sample)
@@ -249,14 +250,10 @@ class View:
         self._log(sample, self._scene.draw(msg, receive_time_ns=sample.receive_time_ns))
         return True
 
-    def _fetch_models(self) -> None:
-        # The arm puts its model once per scene: a view started later asks for the current one.
-        try:
-            for reply in self._session.get(self._keys.sim_model(), timeout=5.0):
-                if reply.ok is not None:
-                    self._scene.set_model(codec.decode(reply.ok.payload.to_bytes(), SimModel))
-        except Exception as exc:  # noqa: BLE001 - no model yet: the next put of one brings it
-            log.warning("no scene model yet (%s); the scene shows once the arm puts one", exc)
+    def _on_model_reply(self, reply: zenoh.Reply) -> None:
+        if reply.ok is not None:  # into the mailbox like a put of the model: the worker alone touches the scene
+            sample = reply.ok
+            self._mailbox.put(str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes(), time.time_ns())
 
     def _log_status(self) -> None:
         mb = self._mailbox
