@@ -66,8 +66,14 @@ def test_a_recorded_cell_exports_what_foxglove_shows(cell_recording, tmp_path):
     messages: dict[str, list] = defaultdict(list)
     with open(out, "rb") as stream:
         for schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):
-            messages[channel.topic].append((schema.name, protobuf_decoder(schema)(message.data)))
+            json_plot = channel.message_encoding == "json"  # the plans, as plot data
+            value = json.loads(message.data) if json_plot else protobuf_decoder(schema)(message.data)
+            messages[channel.topic].append((schema.name, value))
     schemas = {topic: {name for name, _ in items} for topic, items in messages.items()}
+    assert schemas["/oracle/arm/panda/trajectory/plan"] == {"oracle.TrajectoryPlot"}
+    plans = [m for _, m in messages["/oracle/arm/panda/trajectory/plan"]]
+    assert all(len(plan["t_s"]) == len(plan["joint1"]) > 1 for plan in plans)
+    assert sum(m.message.startswith("pick ") for _, m in messages["/log"]) >= 1  # the picks' results
     assert schemas["/oracle/camera/overhead/rgbd/rgb"] == {"foxglove.RawImage"}
     assert schemas["/oracle/grasp/overhead/annotations"] == {"foxglove.ImageAnnotations"}
     assert schemas["/oracle/viz/overhead/grasp"] == {"foxglove.CompressedImage"}  # the reasoner's overlays
