@@ -39,6 +39,7 @@ class CellConfig:
     realtime: float = 1.0  # 1 = real time, 0 = as fast as the CPU allows
     speed: float = 0.5  # fraction of Franka's speed (time scaling of every plan)
     robot_mjcf: str | None = None
+    room: str = "plain"  # WorldConfig.room
     pick: PickConfig = field(default_factory=PickConfig)
     workspace: Workspace = field(default_factory=lambda: Workspace(
         x_range=(0.25, 0.75), y_range=(-0.35, 0.35), table_z=TABLE_TOP_Z, z_max=TABLE_TOP_Z + 0.4))
@@ -57,7 +58,7 @@ class Cell:
         self.limits = ArmLimits(speed=cfg.speed)
         self.planner = Planner(self.limits)
         self.workspace = cfg.workspace
-        self.world = World(WorldConfig(robot_mjcf=cfg.robot_mjcf), seed=cfg.seed, object_name=cfg.object_name or None)
+        self.world = World(WorldConfig(robot_mjcf=cfg.robot_mjcf, room=cfg.room), seed=cfg.seed, object_name=cfg.object_name or None)
         self._bind()
         self._observe = self._observe_poses()
 

@@ -9,6 +9,7 @@ from arm_agent.agent import ArmAgent, ArmConfig
 from arm_agent.cell import CellConfig
 from arm_agent.objects import add_object_file, get_object, object_names
 from arm_agent.objects.files import MESH_SUFFIXES, MJCF_SUFFIXES
+from arm_agent.room import SCENES
 from arm_agent.world import robot_mjcf_path
 from shared.errors import ConfigError
 from shared.logs import setup_logging
@@ -37,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="seed of the first scene (default: 0); resets take the next")
     g.add_argument("--object", default="", metavar="NAME",
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
+    g.add_argument("--scene", choices=SCENES, default="plain",
+                   help="plain: the flat laminate table and fixed lights; textured: a wood or cloth table and "
+                        "lighting drawn from each scene's seed")
     g.add_argument("--object-mjcf", default="", metavar="FILE.xml",
                    help="the first scene's object from an MJCF (a body named 'object': visual meshes with textures, "
                         "collision geoms or hulls; grasp annotations from FILE.grasps.json beside it, if any)")
@@ -61,7 +65,7 @@ def _mjcf(value: str) -> str:
 def config_from_args(args: argparse.Namespace) -> ArmConfig:
     object_name = _first_object(args)
     cell = CellConfig(seed=args.seed, object_name=object_name, realtime=args.realtime, speed=args.speed,
-                      robot_mjcf=args.robot_mjcf)
+                      robot_mjcf=args.robot_mjcf, room=args.scene)
     return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s)
 
 

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from arm_agent import franka
+from arm_agent.room import SCENES, add_textured_table, seeded_lights
 from arm_agent.objects import LIBRARY, SceneObject, get_object, jitter_palette
 from shared.errors import ConfigError
 
@@ -55,6 +56,7 @@ class WorldConfig:
     hand_fovy_deg: float = 55.0
     offscreen_size: tuple[int, int] = (1280, 960)
     view_margin_m: float = 0.02  # the whole object stays this far inside the overhead image's edges
+    room: str = "plain"  # or "textured": a wood or cloth table, lighting drawn from the seed (arm_agent.room)
 
     def __post_init__(self) -> None:
         if not 0.0005 <= self.timestep_s <= 0.004:
@@ -71,6 +73,8 @@ class WorldConfig:
             raise ConfigError(f"colour_jitter: expected 0..0.3, got {self.colour_jitter}")
         if self.view_margin_m < 0.0:
             raise ConfigError(f"view_margin_m: expected >= 0 m, got {self.view_margin_m}")
+        if self.room not in SCENES:
+            raise ConfigError(f"--scene {self.room!r}: expected one of {', '.join(SCENES)}")
         if self.settle_s < 0.0:
             raise ConfigError(f"settle_s: expected >= 0, got {self.settle_s}")
         if not 1.0 <= self.overhead_fovy_deg <= 120.0 or not 1.0 <= self.hand_fovy_deg <= 120.0:
@@ -156,7 +160,7 @@ def build_spec(scene: Scene, *, config: WorldConfig) -> mujoco.MjSpec:
     spec = franka.load_robot_spec(config.robot_mjcf) if config.robot_mjcf else franka.franka_spec()
     spec.modelname = "oracle_grasp_cell"
     _set_options(spec, config)
-    _add_room(spec)
+    _add_room(spec, textured_seed=scene.seed if config.room == "textured" else None)
     _add_cameras(spec, config)
     _add_object(spec, get_object(scene.object_name), scene)
     return spec
@@ -182,14 +186,17 @@ FLOOR_RGBA = (0.32, 0.33, 0.36, 1.0)
 LEG_RGBA = (0.30, 0.30, 0.32, 1.0)
 
 
-def _add_room(spec: mujoco.MjSpec) -> None:
+def _add_room(spec: mujoco.MjSpec, *, textured_seed: int | None = None) -> None:
+    """Floor, table and lights; with ``textured_seed`` the table is wood or cloth and the lights are drawn from it."""
     world = spec.worldbody
     floor_z = TABLE_TOP_Z - 0.75
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05], pos=[0, 0, floor_z],
                    rgba=list(FLOOR_RGBA))
     table = world.add_body(name="table", pos=[0.35, 0.0, TABLE_TOP_Z])
-    table.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.6, 0.02], pos=[0, 0, -0.02],
-                   rgba=list(TABLE_RGBA), friction=[0.8, 0.01, 0.0001])
+    top = table.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.6, 0.02], pos=[0, 0, -0.02],
+                         rgba=list(TABLE_RGBA), friction=[0.8, 0.01, 0.0001])
+    if textured_seed is not None:
+        add_textured_table(spec, top, seed=textured_seed)
     for sx in (-1, 1):
         for sy in (-1, 1):
             # Legs are scenery: nothing rests against them.
@@ -198,10 +205,11 @@ def _add_room(spec: mujoco.MjSpec) -> None:
                            contype=0, conaffinity=0, group=1)
     # A key light from above and in front (the shading that shows an object's
     # shape from the overhead camera) and a dim fill from the side.
-    for pos, diffuse in (([0.9, -0.3, 2.0], 0.6), ([-0.5, 1.0, 2.5], 0.2)):
+    lights = [([0.9, -0.3, 2.0], 0.6, [1.0] * 3), ([-0.5, 1.0, 2.5], 0.2, [1.0] * 3)]
+    for pos, diffuse, colour in (seeded_lights(textured_seed) if textured_seed is not None else lights):
         direction = -np.asarray(pos) + np.array([0.5, 0.0, 0.0])
         world.add_light(pos=pos, dir=list(direction / np.linalg.norm(direction)), castshadow=False,
-                        diffuse=[diffuse] * 3, specular=[0.15, 0.15, 0.15],
+                        diffuse=[diffuse * c for c in colour], specular=[0.15, 0.15, 0.15],
                         type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
 
 

@@ -7,6 +7,7 @@ import sys
 
 from camera_agent.encoding import DEPTH_CHOICES, EncodingConfig
 from camera_agent.errors import CameraError
+from camera_agent.sensor import SENSORS, SensorConfig
 from shared.errors import OracleGraspError
 from shared.images import DEFAULT_JPEG_QUALITY, DEFAULT_PNG_LEVEL, RGB_ENCODINGS
 from shared.logs import setup_logging
@@ -38,6 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--scene", metavar="FILE.xml", help="render this local MJCF instead of fetching the model")
     sim.add_argument("--size", default="auto",
                      help="image size WxH in pixels (default: auto = the scene camera's resolution, else 640x480)")
+    sim.add_argument("--sensor", choices=SENSORS, default="ideal",
+                     help="ideal: the render as it is; realistic: an active stereo RGB-D camera's depth noise (∝ z²), "
+                          "holes at edges and on dark or shiny surfaces, misregistration, RGB blur and noise "
+                          "(camera_agent/sensor.py lists the parameters)")
     sim.add_argument("--shadows", action="store_true", help="render shadows and reflections (about 4x slower)")
     sim.add_argument("--fetch-timeout", type=float, default=5.0, help="seconds to wait for the model (default: 5)")
     files = p.add_argument_group("files source")
@@ -99,6 +104,7 @@ def _run(args: argparse.Namespace) -> int:
 
     width, height = parse_size(args.size)
     sim = SimCameraConfig(world=args.world, scene_path=args.scene, fetch_timeout_s=args.fetch_timeout,
+                          sensor=SensorConfig(kind=args.sensor),
                           render=RenderConfig(camera=args.camera, width=width, height=height, shadows=args.shadows))
     with AgentRuntime(role="camera", ident=args.camera, settings=settings) as rt:
         try:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -21,6 +21,7 @@ import numpy as np
 from camera_agent.agent import CameraConfig, EncodedView, FramePublisher, Ticker
 from camera_agent.errors import SceneError
 from camera_agent.render import RenderConfig, SceneRenderer, load_model
+from camera_agent.sensor import SensorConfig, apply_sensor
 from shared import codec
 from shared.errors import SchemaError
 from shared.messages import SimModel, SimState
@@ -39,6 +40,7 @@ class SimCameraConfig:
     render: RenderConfig
     scene_path: str | None = None
     fetch_timeout_s: float = 5.0
+    sensor: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self) -> None:
         if not self.world or "/" in self.world or "*" in self.world:
@@ -153,7 +155,9 @@ class SimCamera:
         renderer.set_state(qpos)
         rendered = renderer.render()
         self.rendered += 1
-        return EncodedView.encode(rgb=rendered.rgb, depth_m=rendered.depth_m, intrinsics=rendered.intrinsics,
+        rgb, depth_m = apply_sensor(rendered.rgb, rendered.depth_m, config=self.sim.sensor,
+                                    stamp_ns=state.header.stamp_ns)
+        return EncodedView.encode(rgb=rgb, depth_m=depth_m, intrinsics=rendered.intrinsics,
                                   T_world_camera=rendered.T_world_camera, stamp_ns=state.header.stamp_ns,
                                   encoding=self.config.encoding)
 

@@ -40,6 +40,8 @@ class CellOptions:
     log_dir: Path = Path("out/logs")
     robot_mjcf: str = ""
     method: str = "paper"  # the reasoner's --method: what requests naming none get
+    sensor: str = "ideal"  # the camera's --sensor
+    scene: str = "plain"  # the arm's --scene
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -56,10 +58,11 @@ def cell_specs(opts: CellOptions) -> list[AgentSpec]:
     if opts.record is not None:
         specs.append(AgentSpec(name="recorder", argv=["record", "-o", str(opts.record)], role="recorder", stop_order=50))
     specs.append(AgentSpec(name="arm", argv=["arm", "--world", "cell", "--arm", "panda", "--seed", str(opts.seed),
-                                             "--realtime", str(opts.realtime)]
+                                             "--realtime", str(opts.realtime), "--scene", opts.scene]
                        + (["--robot-mjcf", opts.robot_mjcf] if opts.robot_mjcf else []), role="arm", stop_order=2))
     specs.append(AgentSpec(name="camera", argv=["camera", "--source", "mujoco", "--world", "cell", "--camera", "overhead",
-                                                "--rate", str(opts.camera_rate_hz)], role="camera", stop_order=0))
+                                                "--rate", str(opts.camera_rate_hz), "--sensor", opts.sensor],
+                           role="camera", stop_order=0))
     reasoner = ["reasoner", "--oracle", opts.oracle, "--cameras", "overhead", "--method", opts.method]
     if opts.base_url:
         reasoner += ["--base-url", opts.base_url]
@@ -78,6 +81,10 @@ def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", type=float, default=1.0, help="sim speed: 1 = real time, 0 = as fast as the CPU allows")
     p.add_argument("--camera-rate", type=float, default=5.0, dest="camera_rate", help="camera frames per second (default 5)")
     p.add_argument("--robot-mjcf", default="", metavar="FILE.xml", help="a Panda MJCF (meshes) with the same joint names")
+    p.add_argument("--sensor", choices=("ideal", "realistic"), default="ideal",
+                   help="the camera: a perfect render, or an RGB-D camera's noise, holes and blur (RealSense D435 kind)")
+    p.add_argument("--scene", choices=("plain", "textured"), default="plain",
+                   help="the room: a plain table, or a wood or cloth table with lighting drawn from the seed")
     p.add_argument("--out", type=Path, default=None, help="output folder (default out/<command>-<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("-v", "--verbose", action="count", default=0)
@@ -88,7 +95,7 @@ def cell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None
     """The CellOptions of the flags :func:`add_cell_arguments` added; raises OracleGraspError."""
     return CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
                        realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=log_dir,
-                       robot_mjcf=args.robot_mjcf, method=method)
+                       robot_mjcf=args.robot_mjcf, method=method, sensor=args.sensor, scene=args.scene)
 
 
 def build_parser() -> argparse.ArgumentParser:
