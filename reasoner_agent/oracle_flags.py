@@ -1,11 +1,12 @@
 """The command-line flags that choose and configure an oracle, the same for
-``oracle-grasp reasoner`` and ``oracle-grasp predict``.
+``oracle-grasp reasoner``, ``predict`` and ``rereason``.
 
 :func:`add_oracle_arguments` declares them on a parser (and
 :func:`add_schedule_arguments` how a round's picks are sent);
 :func:`oracle_options` turns the parsed flags into the keyword options of
 :func:`reasoner_agent.oracles.make_oracle`, raising ConfigError on flags
-that do not fit the chosen oracle.
+that do not fit the chosen oracle. :class:`OneLineParser` keeps a bad
+flag's error to one line.
 """
 
 from __future__ import annotations
@@ -23,6 +24,13 @@ HTTP_ORACLES = ("openai", "ollama")
 _HTTP_FLAGS = ("base_url", "model", "api_key", "api_key_env")
 KEY_HELP = ("The API key of openai/ollama is --api-key, else the variable named by --api-key-env, else "
             "ORACLE_API_KEY, else OPENAI_API_KEY; local servers need none.")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, not the whole usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see --help)\n")
 
 
 def add_oracle_arguments(parser: argparse.ArgumentParser) -> argparse._ArgumentGroup:
@@ -56,11 +64,13 @@ def add_schedule_arguments(group: argparse._ArgumentGroup) -> None:
                        help="GRP requests outstanding at most, concurrent schedule (4)")
 
 
-def add_method_argument(group: argparse._ArgumentGroup, *, without: bool) -> None:
-    """--method paper|refined; with ``without``, --without NAME,... to turn refinements off one by one."""
-    group.add_argument("--method", choices=METHODS, default="paper",
-                       help="paper: ORACLE-Grasp as published (default); refined: with the refinements "
-                            f"({', '.join(REFINEMENTS)}) that use the sensor's colour and depth")
+def add_method_argument(group: argparse._ArgumentGroup, *, without: bool, as_recorded: bool = False) -> None:
+    """--method paper|refined; with ``without``, --without NAME,... to turn refinements off one by one.
+    ``as_recorded``: no default (None), for commands that otherwise keep what a recording says."""
+    default = "the method each recorded grasp names" if as_recorded else "paper"
+    group.add_argument("--method", choices=METHODS, default=None if as_recorded else "paper",
+                       help="paper: ORACLE-Grasp as published; refined: with the refinements "
+                            f"({', '.join(REFINEMENTS)}) that use the sensor's colour and depth (default: {default})")
     if without:
         group.add_argument("--without", metavar="NAME,...", default="",
                            help="refined: leave these refinements out (ablation), any of " + ", ".join(REFINEMENTS))
