@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
     "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
     "rereason": ("shared.cell.rereason.run", "run the method again on recorded frames, compare the grasps"),
+    "view": ("shared.clients.view_cli", "serve the cell live to Foxglove over its WebSocket protocol"),
 }
 
 
