@@ -9,6 +9,7 @@ from arm_agent.agent import ArmAgent, ArmConfig
 from arm_agent.cell import CellConfig
 from arm_agent.objects import add_object_file, get_object, object_names
 from arm_agent.objects.files import MESH_SUFFIXES, MJCF_SUFFIXES
+from arm_agent.room import SCENES
 from arm_agent.trust import TrustConfig
 from arm_agent.world import robot_mjcf_path
 from shared.errors import ConfigError
@@ -38,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="seed of the first scene (default: 0); resets take the next")
     g.add_argument("--object", default="", metavar="NAME",
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
+    g.add_argument("--scene", choices=SCENES, default="plain",
+                   help="plain: the flat laminate table and fixed lights; textured: a wood or cloth table and "
+                        "lighting drawn from each scene's seed")
     g.add_argument("--object-mjcf", default="", metavar="FILE.xml",
                    help="the first scene's object from an MJCF (a body named 'object': visual meshes with textures, "
                         "collision geoms or hulls; grasp annotations from FILE.grasps.json beside it, if any)")
@@ -72,7 +76,7 @@ def _mjcf(value: str) -> str:
 def config_from_args(args: argparse.Namespace) -> ArmConfig:
     object_name = _first_object(args)
     cell = CellConfig(seed=args.seed, object_name=object_name, realtime=args.realtime, speed=args.speed,
-                      robot_mjcf=args.robot_mjcf)
+                      robot_mjcf=args.robot_mjcf, room=args.scene)
     trust = TrustConfig(command_keys=tuple(args.command_key), grasp_keys=tuple(args.grasp_key),
                         allow_unsigned=args.unsigned, command_max_age_s=args.command_max_age_s)
     return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s, trust=trust)

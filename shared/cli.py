@@ -6,8 +6,16 @@ module only dispatches by name, so ``shared`` never imports an agent.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import sys
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser for a sub-command whose errors are one line, not the whole usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see --help)\n")
+
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -22,6 +30,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "command": ("shared.cell.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
     "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
     "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
+    "rereason": ("shared.cell.rereason.run", "run the method again on recorded frames, compare the grasps"),
+    "view": ("shared.clients.view_cli", "serve the cell live to Foxglove over its WebSocket protocol"),
     "keys": ("shared.signing_cli", "make the Ed25519 keys of signed motion (commands and grasps)"),
 }
 

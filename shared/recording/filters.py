@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import zenoh
 
+from shared.bounded import BoundedDict
 from shared.errors import ConfigError
 
 
@@ -38,6 +39,26 @@ class KeyFilter:
     def _decide(self, key: str) -> bool:
         included = not self._include or any(expr.intersects(key) for expr in self._include)
         return included and not any(expr.intersects(key) for expr in self._exclude)
+
+
+OWNER_CACHE = 4096
+
+
+class FirstMatch:
+    """Overlapping subscriptions deliver a sample once each: the first
+    expression that matches a key owns it, the others let it pass."""
+
+    def __init__(self, exprs: tuple[str, ...]) -> None:
+        self._exprs = parse_key_expressions(exprs, what="key")
+        # A cache (an evicted key is looked up again): keys come off the wire, so it is bounded.
+        self._owner: BoundedDict[str, int] = BoundedDict(max_keys=OWNER_CACHE)
+
+    def owns(self, index: int, key: str) -> bool:
+        """Whether subscription ``index`` (into ``exprs``) handles ``key``."""
+        owner = self._owner.get(key)
+        if owner is None:
+            owner = self._owner[key] = next(i for i, e in enumerate(self._exprs) if e.intersects(key))
+        return owner == index
 
 
 def without_covered(exprs: tuple[str, ...]) -> tuple[str, ...]:

@@ -23,7 +23,7 @@ import msgpack
 import zenoh
 
 from shared.errors import ConfigError
-from shared.recording.filters import KeyFilter, parse_key_expressions, without_covered
+from shared.recording.filters import FirstMatch, KeyFilter, parse_key_expressions, without_covered
 from shared.recording.writer import RecordingWriter
 
 log = logging.getLogger("oracle.recorder")
@@ -103,8 +103,8 @@ class Recorder:
         self.config = config
         self._filter = KeyFilter(exclude=config.exclude)
         self._keys = without_covered(config.keys)
-        self._exprs = parse_key_expressions(self._keys, what="key")
-        self._owner: dict[str, int] = {}
+        self._first_match = FirstMatch(self._keys)
+        self._recorded_keys: set[str] = set()  # each one a channel in the file: at most max_keys
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._written = threading.Condition()
@@ -131,15 +131,13 @@ class Recorder:
     def _callback(self, index: int):
         def on_sample(sample: zenoh.Sample) -> None:
             key = str(sample.key_expr)
-            owner = self._owner.get(key)
-            if owner is None:
-                if len(self._owner) >= self.config.max_keys:
+            if not self._first_match.owns(index, key):
+                return
+            if key not in self._recorded_keys:
+                if len(self._recorded_keys) >= self.config.max_keys:
                     self._drop("new_key", key)
                     return
-                # Overlapping subscriptions deliver a sample once each: the first one records it.
-                owner = self._owner[key] = next(i for i, e in enumerate(self._exprs) if e.intersects(key))
-            if owner != index:
-                return
+                self._recorded_keys.add(key)
             if not self._filter.accepts(key):
                 with self._lock:
                     self.stats.excluded += 1
