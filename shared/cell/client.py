@@ -48,6 +48,7 @@ class Scene:
 
 
 WATCH_PERIOD_S = 0.5
+RETRY_QUERY_S = 0.2  # between queries nobody answered
 ASK_AGAIN_PERIOD_S = 0.05
 
 
@@ -119,10 +120,16 @@ class CellClient:
         return put_command(self.rt, arm=self.arm, command=command, signer=self.signer, **fields)
 
     def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
-        for reply in self.rt.session.get(self.rt.keys.sim_model(self.world), timeout=timeout_s):
-            if reply.ok is not None:
-                return codec.decode(reply.ok.payload.to_bytes(), SimModel)
-        raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within {timeout_s:.0f} s")
+        """The world's model. Asked again until ``timeout_s`` while nobody answers: the arm's liveliness
+        token is declared before its queryable, so a client that just saw the arm may ask too early."""
+        key = self.rt.keys.sim_model(self.world)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            for reply in self.rt.session.get(key, timeout=max(deadline - time.monotonic(), 0.1)):
+                if reply.ok is not None:
+                    return codec.decode(reply.ok.payload.to_bytes(), SimModel)
+            if self.rt.stop.wait(RETRY_QUERY_S) or time.monotonic() >= deadline:
+                raise StepTimeout(f"no answer on {key} within {timeout_s:.0f} s")
 
     def reset(self, *, seed: int = -1, object_name: str = "", timeout_s: float = 60.0) -> Scene:
         """A new scene; returns once the world publishes its new model id."""

@@ -24,6 +24,7 @@ import threading
 import uuid
 from dataclasses import dataclass
 from typing import Any
+from pathlib import Path
 
 import zenoh
 
@@ -34,6 +35,7 @@ from shared.keys import Keys
 from shared.logs import setup_logging
 from shared.messages import ARM_COMMANDS, ArmCommand, ArmState, PickResult
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
+from shared.signing import KeyFileError, load_signer
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_NO_ANSWER = 0, 1, 2, 3
 WAITS_BY_DEFAULT = ("pick", "auto", "home")
@@ -63,6 +65,7 @@ class CommandRequest:
     wait: bool = True
     timeout_s: float = 180.0  # per answer (per pick for auto)
     arm_timeout_s: float = 10.0  # for the router and the arm's liveliness token
+    signing_key: str = ""  # the operator's private key: commands are signed with it (shared.signing)
 
     def __post_init__(self) -> None:
         if self.command not in ARM_COMMANDS:
@@ -79,6 +82,9 @@ class CommandRequest:
             Keys().arm_command(self.arm), Keys().sim_state(self.world), Keys().request(self.camera)
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
+        if self.signing_key and not Path(self.signing_key).is_file():
+            raise ConfigError(f"--signing-key {self.signing_key}: no such file (make one with: oracle-grasp keys make "
+                              "operator --out DIR)")
 
     @property
     def resets(self) -> bool:
@@ -128,7 +134,11 @@ def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> i
         if rt.stop.is_set():
             raise KeyboardInterrupt
 
-    client = CellClient(rt, arm=req.arm, world=req.world, camera=req.camera, watchdog=watchdog)
+    try:
+        signer = load_signer(req.signing_key) if req.signing_key else None
+    except KeyFileError as exc:
+        raise ConfigError(str(exc)) from exc
+    client = CellClient(rt, arm=req.arm, world=req.world, camera=req.camera, watchdog=watchdog, signer=signer)
     scene: dict[str, Any] = {}
     if req.command in SCENE_COMMANDS:
         library = client.sim_model(timeout_s=req.arm_timeout_s).library
@@ -217,6 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--arm-timeout", type=float, default=10.0, metavar="S",
                    help="seconds to wait for the router and the arm to be on the bus (default: 10)")
     p.add_argument("--json", action="store_true", help="print each answer as one JSON object per line")
+    p.add_argument("--signing-key", default="", metavar="OPERATOR.key",
+                   help="sign the command with this Ed25519 key (oracle-grasp keys make operator --out DIR): an arm "
+                        "started with --command-key obeys only signed commands")
     add_zenoh_arguments(p)
     p.add_argument("-v", "--verbose", action="count", default=0, help="log what happens (-v), debug (-vv)")
     return p
@@ -226,7 +239,7 @@ def request_from_args(args: argparse.Namespace) -> CommandRequest:
     wait = args.command in WAITS_BY_DEFAULT if args.wait is None else args.wait
     return CommandRequest(command=args.command, arm=args.arm, world=args.world, camera=args.camera,
                           object_name=args.object, seed=args.seed, count=args.count, wait=wait,
-                          timeout_s=args.timeout, arm_timeout_s=args.arm_timeout)
+                          timeout_s=args.timeout, arm_timeout_s=args.arm_timeout, signing_key=args.signing_key)
 
 
 def _fail(message: object, code: int) -> int:

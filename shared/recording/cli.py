@@ -101,7 +101,16 @@ def _record(args: argparse.Namespace, argv: list[str]) -> int:
                 rt.wait(args.duration)
         for path in writer.paths:
             print(f"wrote {path}", file=sys.stderr)
-    return 1 if recorder.error is not None else 0
+    if recorder.error is not None:  # one line, exit 1: what failed, and what is left to recover
+        left = f"; what was written is in {writer.abandoned}: oracle-grasp mcap recover {writer.abandoned} -o " \
+               f"OTHER_DISK/{output.name}" if writer.abandoned is not None else ""
+        print(f"oracle-grasp record: stopped: cannot write {output}: {_why(recorder.error)}{left}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _why(exc: BaseException) -> str:
+    return exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
 
 
 # --------------------------------------------------------------------------- replay

@@ -10,13 +10,14 @@ split duration a recording is the series ``NAME_000.mcap``, ``NAME_001.mcap``...
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import logging
 import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 from mcap.writer import CompressionType, Writer
 
@@ -91,8 +92,22 @@ class McapFile:
         self._sequence: dict[int, int] = {}
         self.first_log_ns: int | None = None
         self.messages = 0
+        self.broken = False  # a write failed (a full disk): the file can only be abandoned, then recovered
 
     def write(self, key: str, payload: bytes, *, encoding: str, log_time_ns: int, publish_time_ns: int) -> None:
+        with self._failing():
+            self._write(key, payload, encoding=encoding, log_time_ns=log_time_ns, publish_time_ns=publish_time_ns)
+
+    @contextlib.contextmanager
+    def _failing(self) -> Iterator[None]:
+        """Mark the file broken when what runs inside raises OSError (and let it raise)."""
+        try:
+            yield
+        except OSError:
+            self.broken = True
+            raise
+
+    def _write(self, key: str, payload: bytes, *, encoding: str, log_time_ns: int, publish_time_ns: int) -> None:
         channel = self._channels.get((key, encoding))
         if channel is None:
             channel = self._register(key, encoding)
@@ -112,17 +127,28 @@ class McapFile:
         return channel
 
     def flush(self) -> None:
-        self._mcap.flush()
+        with self._failing():
+            self._mcap.flush()
 
     def tell(self) -> int:
         return self._stream.tell()
 
     def finish(self) -> Path:
         """Write the summary and indexes, close, and drop the ``.active`` suffix."""
-        self._mcap.finish()
-        self._stream.close()
+        with self._failing():
+            self._mcap.finish()
+            self._stream.close()
         os.replace(self.active, self.final)
         return self.final
+
+    def abandon(self) -> Path:
+        """Close without a summary, keeping ``.active``: what was flushed is recoverable
+        (``oracle-grasp mcap recover FILE.mcap.active -o ELSEWHERE.mcap``)."""
+        try:
+            self._stream.close()  # the buffered tail may not fit: closed all the same
+        except OSError:
+            pass
+        return self.active
 
 
 class RecordingWriter:
@@ -140,6 +166,7 @@ class RecordingWriter:
         self._next_flush = clock() + config.flush_interval_s
         self._bytes_closed = 0
         self.paths: list[Path] = []
+        self.abandoned: Path | None = None  # the .active file left after a write failed
         log.info("recording to %s", self._file.active)
 
     def __enter__(self) -> "RecordingWriter":
@@ -185,7 +212,18 @@ class RecordingWriter:
     def _finish_current(self) -> None:
         assert self._file is not None
         messages = self._file.messages
-        path = self._file.finish()
+        if self._file.broken:
+            self.abandoned = self._file.abandon()
+            self._file = None
+            log.warning("left %s as it is (%d messages written): recover it onto a disk with room: oracle-grasp "
+                        "mcap recover %s -o OTHER_DISK/%s", self.abandoned, messages, self.abandoned,
+                        self.abandoned.name.removesuffix(wk.ACTIVE_SUFFIX))
+            return
+        try:
+            path = self._file.finish()
+        except OSError:
+            self._finish_current()  # now broken: abandoned, recoverable
+            raise
         self._file = None
         self.paths.append(path)
         size = path.stat().st_size
@@ -194,4 +232,7 @@ class RecordingWriter:
 
     def close(self) -> None:
         if self._file is not None:
-            self._finish_current()
+            try:
+                self._finish_current()
+            except OSError as exc:  # the summary did not fit: the file is left .active, recoverable
+                log.error("cannot finish %s: %s", self.config.path, exc)
