@@ -20,7 +20,7 @@ from shared import codec
 from shared.clients.view import View, ViewConfig
 from shared.clients.view_cli import main as view_main
 from shared.keys import Keys
-from shared.messages import ArmCommand, ArmState, Header, Image, Pose, RgbdFrame, replace
+from shared.messages import ArmCommand, ArmState, Header, Image, Pose, RgbdFrame, Trajectory
 from shared.session import ZenohSettings, open_session
 from tests.conftest import REPO, agent_env, free_port
 from tests.helpers.foxglove_client import FoxgloveClient
@@ -207,13 +207,18 @@ def test_the_scene_shows_as_3d_primitives_and_the_bodies_as_transforms(bus):
     cell, session, _ = bus
     world = World(seed=0)
     model, state = world.to_sim_model("cell"), world.to_sim_state("cell")
+    q = np.linspace(world.data.qpos[:7], world.data.qpos[:7] + 0.3, 50)
+    plan = Trajectory(header=Header(), arm="panda", t_s=np.linspace(0, 1, 50), q=q, gripper_width_m=np.zeros(50))
+    path_topic = "/oracle/arm/panda/trajectory/path"
     with View(session, config=ViewConfig(port=0, scene=True), keys=KEYS) as view, \
-            FoxgloveClient(f"ws://127.0.0.1:{view.port}", topics={"/scene", "/tf"}) as viewer:
-        def put_both() -> None:  # the arm puts its model once per scene, then states
+            FoxgloveClient(f"ws://127.0.0.1:{view.port}", topics={"/scene", "/tf", path_topic}) as viewer:
+        def put_all() -> None:  # the arm puts its model once per scene, then states, and a plan before each motion
             put(cell, KEYS.sim_model("cell"), model)
             put(cell, KEYS.sim_state("cell"), state)
+            put(cell, KEYS.arm_trajectory("panda"), plan)
 
-        seen = wait_while_putting(viewer, put_both, lambda s: s.messages["/scene"] and s.messages["/tf"])
+        seen = wait_while_putting(viewer, put_all, lambda s: s.messages["/scene"] and s.messages["/tf"] and
+                                  s.messages[path_topic])
     assert (seen.channels["/scene"]["schemaName"], seen.channels["/scene"]["encoding"]) == \
         ("foxglove.SceneUpdate", "protobuf")
     entity = seen.messages["/scene"][-1].message.entities[0]
@@ -222,6 +227,14 @@ def test_the_scene_shows_as_3d_primitives_and_the_bodies_as_transforms(bus):
     hand = bodies["cell/hand"]
     p_hand = world.data.xpos[mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "hand")]
     assert (hand.translation.x, hand.translation.y, hand.translation.z) == pytest.approx(tuple(p_hand), abs=1e-6)
+    line = seen.messages[path_topic][-1].message.entities[0].lines[0]
+    data = mujoco.MjData(world.model)
+    data.qpos[:] = state.qpos
+    data.qpos[:7] = q[-1]
+    mujoco.mj_kinematics(world.model, data)
+    tcp = data.site_xpos[mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_SITE, "tcp")]
+    assert len(line.points) == 50
+    assert (line.points[-1].x, line.points[-1].y, line.points[-1].z) == pytest.approx(tuple(tcp), abs=1e-6)
 
 
 def test_the_command_serves_only_the_streams_asked_for_at_the_rate_asked_for(bus, capsys):

@@ -29,7 +29,7 @@ from shared.errors import ConfigError
 from shared.foxglove_bridge.channels import Channels
 from shared.foxglove_bridge.topics import ConvertStats, sample_outputs
 from shared.keys import Keys
-from shared.messages import RgbdFrame, SimModel, SimState
+from shared.messages import RgbdFrame, SimModel, SimState, Trajectory
 from shared.clients.mailbox import BusSample, Mailbox
 from shared.recording.filters import FirstMatch, KeyFilter, without_covered
 
@@ -210,6 +210,9 @@ class View:
                 return
             outputs = sample_outputs(sample.key, sample.encoding, sample.payload,
                                      receive_time_ns=sample.receive_time_ns, stats=self.stats.converted)
+            if outputs and self._scene is not None and _schema(sample.encoding) == Trajectory.SCHEMA:
+                plan = codec.decode(sample.payload, Trajectory)
+                outputs += self._scene.plan_path(plan, topic=f"/{sample.key}/path")
             self._log(sample, outputs)
         except Exception as exc:  # noqa: BLE001 - one bad sample must not end the view
             self.stats.failed += 1
@@ -240,8 +243,7 @@ class View:
 
     def _feed_scene(self, sample: BusSample) -> bool:
         """Models and states go to the scene; True when the sample was the scene's alone."""
-        parsed = codec.parse_encoding(sample.encoding)
-        if parsed is None or parsed[0] not in (SimModel.SCHEMA, SimState.SCHEMA):
+        if _schema(sample.encoding) not in (SimModel.SCHEMA, SimState.SCHEMA):
             return False
         msg = codec.decode(sample.payload)
         if isinstance(msg, SimModel):
@@ -264,6 +266,10 @@ class View:
                  self.stats.converted.malformed)
 
 
-def _is_image(encoding: str) -> bool:
+def _schema(encoding: str) -> str | None:
     parsed = codec.parse_encoding(encoding)
-    return parsed[0] == RgbdFrame.SCHEMA if parsed else encoding.startswith("image/")
+    return parsed[0] if parsed else None
+
+
+def _is_image(encoding: str) -> bool:
+    return _schema(encoding) == RgbdFrame.SCHEMA or encoding.startswith("image/")

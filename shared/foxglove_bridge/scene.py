@@ -5,7 +5,8 @@ streams ``SimState`` (qpos); posing the model with MuJoCo's forward
 kinematics gives every geom's pose. Boxes, spheres, ellipsoids, cylinders and
 capsules become cubes, spheres and cylinders in one ``SceneUpdate`` on
 ``/scene`` (frame ``world``); planes a thin slab; meshes are left out
-(counted). Every body's pose goes on ``/tf`` as frame ``{world}/{body}``, so
+(counted). A planned trajectory becomes the path of the fingertips (the
+``tcp`` site) as a line, by forward kinematics. Every body's pose goes on ``/tf`` as frame ``{world}/{body}``, so
 the arm's links can be followed. Geoms in MuJoCo group 3 and above (hidden
 collision shapes by convention) and fully transparent ones are not drawn.
 """
@@ -21,10 +22,14 @@ import numpy as np
 
 from shared.foxglove_bridge import convert as conv
 from shared.foxglove_bridge.topics import TF_TOPIC, Output
-from shared.messages import SimModel, SimState
+from shared.messages import SimModel, SimState, Trajectory
 
 log = logging.getLogger("oracle.view")
 SCENE_TOPIC = "/scene"
+TCP_SITE = "tcp"  # the point between the fingertips, on every arm model the cell loads
+ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
+MAX_PATH_POINTS = 200
+PATH_COLOUR = fm.Color(r=0.1, g=0.9, b=0.2, a=1.0)
 PLANE_HALF_SIZE_M = 1.0  # an infinite plane (size 0) is drawn this large
 PLANE_THICKNESS_M = 0.002
 HIDDEN_GROUP = 3
@@ -41,6 +46,8 @@ class SceneDrawer:
         self._model_id = ""
         self._world = ""
         self._geoms: list[int] = []
+        self._joint_qpos: list[int] = []  # qpos addresses of joint1..7; [] when the model lacks them
+        self._tcp = -1
         self.meshes_skipped = 0
 
     def set_model(self, sim: SimModel) -> None:
@@ -56,6 +63,9 @@ class SceneDrawer:
         self._model_id, self._world = sim.model_id, sim.world
         self._geoms = [g for g in range(model.ngeom) if model.geom_group[g] < HIDDEN_GROUP and _rgba(model, g)[3] > 0]
         self.meshes_skipped = sum(model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH for g in self._geoms)
+        joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in ARM_JOINTS]
+        self._joint_qpos = [int(model.jnt_qposadr[j]) for j in joints] if min(joints) >= 0 else []
+        self._tcp = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
         log.info("scene %s of world %s: %d geoms drawn (%d meshes left out)", sim.model_id, sim.world,
                  len(self._geoms) - self.meshes_skipped, self.meshes_skipped)
 
@@ -74,6 +84,26 @@ class SceneDrawer:
         entity = fm.SceneEntity(timestamp=stamp, frame_id=conv.WORLD_FRAME, id=f"{self._world}/scene",
                                 **self._primitives())
         return [(SCENE_TOPIC, fm.SceneUpdate(entities=[entity])), (TF_TOPIC, self._bodies(stamp))]
+
+    def plan_path(self, plan: Trajectory, *, topic: str) -> list[Output]:
+        """The planned trajectory as the fingertips' path in the world (a green line on
+        ``topic``), by forward kinematics from the last state drawn; [] without a model
+        whose arm has joint1..7 and a ``tcp`` site."""
+        if not self._joint_qpos or self._tcp < 0 or plan.q.shape[0] == 0 or plan.q.shape[1] != len(ARM_JOINTS):
+            return []
+        data = mujoco.MjData(self._model)  # the drawn state stays as it is
+        data.qpos[:] = self._data.qpos
+        step = max(1, -(-plan.q.shape[0] // MAX_PATH_POINTS))
+        points = []
+        for q in plan.q[::step]:
+            data.qpos[self._joint_qpos] = q
+            mujoco.mj_kinematics(self._model, data)
+            points.append(fm.Point3(**dict(zip("xyz", (float(c) for c in data.site_xpos[self._tcp])))))
+        line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, pose=_pose(np.zeros(3), np.eye(3)),
+                                thickness=0.005, scale_invariant=False, points=points, color=PATH_COLOUR)
+        entity = fm.SceneEntity(timestamp=conv.timestamp(plan.header.stamp_ns), frame_id=conv.WORLD_FRAME,
+                                id=f"{plan.arm}/plan", lines=[line])
+        return [(topic, fm.SceneUpdate(entities=[entity]))]
 
     def _primitives(self) -> dict[str, list]:
         cubes, spheres, cylinders = [], [], []
