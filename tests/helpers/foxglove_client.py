@@ -55,11 +55,12 @@ class ViewerState:
 class FoxgloveClient:
     """Connects in a thread of its own, subscribes to every advertised topic
     (or those ``topics`` names) and keeps what arrives; ``read_delay_s`` makes
-    it a slow viewer (a pause after each message it reads)."""
+    it a slow viewer (a pause after each message it reads); ``decode=False``
+    keeps only each payload's size (a viewer that costs its host little)."""
 
     def __init__(self, url: str, *, topics: set[str] | None = None, read_delay_s: float = 0.0,
-                 receive_buffer_bytes: int | None = None) -> None:
-        self.url, self.wanted, self.read_delay_s = url, topics, read_delay_s
+                 receive_buffer_bytes: int | None = None, decode: bool = True) -> None:
+        self.url, self.wanted, self.read_delay_s, self.decode = url, topics, read_delay_s, decode
         self.receive_buffer_bytes = receive_buffer_bytes
         self.state = ViewerState()
         self.subprotocol: str | None = None
@@ -154,7 +155,9 @@ class FoxgloveClient:
                 continue
             sub_id, log_time = struct.unpack_from("<IQ", frame, 1)
             topic, decode = self._decoders[sub_id]
-            received = Received(log_time_ns=log_time, arrived_s=time.monotonic(), message=decode(frame[13:]))
+            payload = frame[13:]
+            received = Received(log_time_ns=log_time, arrived_s=time.monotonic(),
+                                message=decode(payload) if self.decode else len(payload))
             with self._cond:
                 self.state.messages[topic].append(received)
                 self._cond.notify_all()
