@@ -296,6 +296,18 @@ def put_until(put_once, condition, timeout_s: float = 10.0) -> None:
         time.sleep(0.02)  # the next put, not a wait for anything: the condition is what is awaited
 
 
+@pytest.mark.parametrize("flags, says", [
+    (["--max-image-rate", "-1"], "--max-image-rate -1.0: expected >= 0 Hz (0 = every frame)"),
+    (["--port", "70000"], "--port 70000: expected 0..65535 (0 = any free port)"),
+    (["--keys", "oracle/**/camera**"], "key 'oracle/**/camera**' is not a Zenoh key expression"),
+    (["--backlog", "0"], "--backlog 0: expected >= 1 message"),
+])
+def test_bad_flags_are_one_line_and_exit_2_before_joining_the_bus(flags, says, capsys):
+    assert view_main([*flags, "--mode", "client", "--connect", "tcp/127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("oracle-grasp view: ") and says in err and err.count("\n") == 1
+
+
 def wait_until(condition, timeout_s: float = 10.0) -> None:
     deadline = time.monotonic() + timeout_s
     while not condition():

@@ -146,16 +146,20 @@ class View:
                 raise ConfigError(f"port {self.config.port} is in use on {self.config.host} (another view?): "
                                   f"choose another --port") from exc
             raise ConfigError(f"cannot serve on {self.config.host}:{self.config.port}: {exc}") from exc
-        if self.config.scene:
-            from shared.foxglove_bridge.scene import SceneDrawer
+        try:
+            if self.config.scene:
+                from shared.foxglove_bridge.scene import SceneDrawer
 
-            self._scene = SceneDrawer()
-        self._worker.start()
-        for index, expr in enumerate(self._exprs):
-            self._subscribers.append(self._session.declare_subscriber(expr, self._callback(index)))
-        if self._scene is not None:
-            # The arm puts its model once per scene: a view started later asks for the current one.
-            self._session.get(self._keys.sim_model(), self._on_model_reply, timeout=5.0)
+                self._scene = SceneDrawer()
+            self._worker.start()
+            for index, expr in enumerate(self._exprs):
+                self._subscribers.append(self._session.declare_subscriber(expr, self._callback(index)))
+            if self._scene is not None:
+                # The arm puts its model once per scene: a view started later asks for the current one.
+                self._session.get(self._keys.sim_model(), self._on_model_reply, timeout=5.0)
+        except BaseException:
+            self.__exit__()  # the server and what was declared go with it
+            raise
         log.info("view on ws://%s:%d, showing %s%s", self.config.host, self.port, ", ".join(self._exprs),
                  f" except {', '.join(self.config.exclude)}" if self.config.exclude else "")
         return self

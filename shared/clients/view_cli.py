@@ -15,10 +15,11 @@ from shared.logs import setup_logging
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from shared.cli import OneLineParser
     from shared.clients.view import DEFAULT_PORT
     from shared.session import add_zenoh_arguments
 
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="oracle-grasp view",
         description="Serve the cell live to Foxglove over its WebSocket protocol: camera images and depth, the "
                     "reasoner's overlay, the grasp as image annotations and as a 3-D pose, joint states, the "
