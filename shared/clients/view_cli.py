@@ -68,7 +68,7 @@ def _serve(args: argparse.Namespace) -> int:
                         depth=args.depth, max_image_rate_hz=args.max_image_rate, backlog=args.backlog,
                         scene=args.scene)
     settings = settings_from_args(args)
-    with AgentRuntime(role="view", settings=settings) as rt:
+    with AgentRuntime(role="viewer", settings=settings) as rt:
         with View(rt.session, config=config, keys=rt.keys) as view:
             host = socket.gethostname() if config.host in ("0.0.0.0", "::") else config.host
             print(f"view ready: in Foxglove, Open connection → Foxglove WebSocket → ws://{host}:{view.port}",
