@@ -24,7 +24,8 @@ from arm_agent.pick_plan import PickConfig, PickPlan, plan_pick, start_open
 from arm_agent.planner import Plan, Planner
 from arm_agent.safety import Workspace
 from arm_agent.sim import CellSim
-from arm_agent.world import OBJECT_BODY, OBSERVE_Q, TABLE_TOP_Z, World, WorldConfig
+from arm_agent.scene import OBJECT_BODY, TABLE_TOP_Z, WorldConfig
+from arm_agent.world import OBSERVE_Q, World
 from shared.errors import ConfigError
 from shared.messages import ArmState, Header, Pose, SimModel, SimState
 

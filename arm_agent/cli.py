@@ -8,7 +8,7 @@ import sys
 from arm_agent.agent import ArmAgent, ArmConfig
 from arm_agent.cell import CellConfig
 from arm_agent.objects import object_names
-from arm_agent.world import robot_mjcf_path
+from arm_agent.scene import robot_mjcf_path
 from shared.errors import ConfigError
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.annotations import camera_to_world as shared_camera_to_world
-from shared.annotations import pixel_to_camera as shared_pixel_to_camera
+from shared.projection import camera_to_world as shared_camera_to_world
+from shared.projection import pixel_to_camera as shared_pixel_to_camera
 from shared.messages import FrameRef, Grasp
 
 # p_world and p_camera of one grasp may disagree by rounding and by depth

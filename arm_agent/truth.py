@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from arm_agent.world import sim_time_ns
-from shared.annotations import wrap_half_turn
+from shared.projection import wrap_half_turn
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
 
 _AXIS_PROBE_M = 0.02

@@ -1,7 +1,7 @@
 """The simulated cell: the Franka on a table, one object of the library, cameras.
 
 :class:`World` holds the MuJoCo model and data of the current scene (drawn
-and built by :mod:`arm_agent.scene`, whose names are re-exported here); the
+and built by :mod:`arm_agent.scene`, where the scene's names live); the
 object's qpos follows the robot's 9. Each new scene gets a new ``model_id``,
 so a remote renderer knows to fetch the model again, and world time runs on
 across scenes.
@@ -22,15 +22,11 @@ import numpy as np
 
 from arm_agent import franka
 from arm_agent.objects import LIBRARY, get_object
-from arm_agent.scene import (CAMERAS, OBJECT_BODY, OBJECT_JOINT, TABLE_TOP_Z, Scene, WorldConfig, build_spec,
-                             draw_scene, overhead_view_box, robot_mjcf_path)
-from shared.annotations import pose_matrix
+from arm_agent.scene import OBJECT_BODY, OBJECT_JOINT, Scene, WorldConfig, build_spec, draw_scene
+from shared.projection import pose_matrix
 from shared.errors import ConfigError
 from shared.messages import GraspAnnotation, Header, Pose, SimModel, SimState
 
-__all__ = ["CAMERAS", "OBJECT_BODY", "OBJECT_JOINT", "OBSERVE_Q", "TABLE_TOP_Z", "Scene", "World", "WorldConfig",
-           "annotation_to_world", "build_spec", "draw_scene", "load_world_mjcf", "overhead_view_box",
-           "robot_mjcf_path", "sim_time_ns"]
 
 # The arm folded back over its base, out of the overhead camera's view.
 OBSERVE_Q = np.array([0.0, -1.2, 0.0, -2.9, 0.0, 1.9, 0.785])

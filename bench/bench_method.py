@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from reasoner_agent.method.config import MethodConfig  # noqa: E402
 from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
 from reasoner_agent.method.tiling import grid_layer  # noqa: E402
-from reasoner_agent.oracles.scripted import ScriptedOracle  # noqa: E402
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle  # noqa: E402
 from shared.messages import Intrinsics  # noqa: E402
 
 TARGET_MS = 30.0

@@ -45,10 +45,11 @@ from reasoner_agent.method.grids import grid_schedule  # noqa: E402
 from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
 from reasoner_agent.method.rounds import make_views  # noqa: E402
 from reasoner_agent.method.views import Region, identity_view, make_view  # noqa: E402
-from reasoner_agent.oracles.annotation import AnnotationConfig, AnnotationOracle  # noqa: E402
+from reasoner_agent.oracles.geometric.annotation import AnnotationConfig, AnnotationOracle  # noqa: E402
 from reasoner_agent.oracles.base import CellAnswer  # noqa: E402
-from reasoner_agent.oracles.geometric import GeometricOracle  # noqa: E402
-from shared.annotations import project_annotations, wrap_half_turn  # noqa: E402
+from reasoner_agent.oracles.geometric.oracle import GeometricOracle  # noqa: E402
+from shared.annotations import project_annotations  # noqa: E402
+from shared.projection import wrap_half_turn  # noqa: E402
 from shared.messages import GraspOptions  # noqa: E402
 
 PAPER = {"ORACLE-Grasp (LMM, SCP+GRP)": "5.1 ± 4.2 | 19.0 ± 14.8", "baseline prompt (LMM)": "61 ± 50 | -"}

@@ -32,10 +32,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_method  # noqa: E402  (the method's own benchmark, beside this file)
 from reasoner_agent.method.config import MethodConfig  # noqa: E402
 from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
-from reasoner_agent.oracles.fake_replies import target_responder  # noqa: E402
-from reasoner_agent.oracles.fake_server import FakeLmmServer  # noqa: E402
-from reasoner_agent.oracles.openai import OpenAIConfig, OpenAIOracle  # noqa: E402
-from reasoner_agent.oracles.scripted import ScriptedOracle  # noqa: E402
+from reasoner_agent.oracles.fakes.replies import target_responder  # noqa: E402
+from reasoner_agent.oracles.fakes.server import FakeLmmServer  # noqa: E402
+from reasoner_agent.oracles.chat.openai import OpenAIConfig, OpenAIOracle  # noqa: E402
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle  # noqa: E402
 from shared.messages import Intrinsics  # noqa: E402
 
 WIDTH, HEIGHT = 640, 480

@@ -17,7 +17,7 @@ examples:
   oracle-grasp reasoner --oracle openai --base-url http://gpu:8000/v1 --model meta-llama/Llama-3.2-11B-Vision-Instruct
   oracle-grasp reasoner --oracle ollama --base-url http://127.0.0.1:11434 --model llama3.2-vision
   oracle-grasp reasoner --oracle annotation --cameras overhead --continuous
-  python -m reasoner_agent.oracles.fake_server --port 8000 --delay 0.93 &   # an LMM stand-in
+  python -m reasoner_agent.oracles.fakes.server --port 8000 --delay 0.93 &   # an LMM stand-in
   oracle-grasp reasoner --oracle openai --base-url http://127.0.0.1:8000/v1 --model fake-vision
 
 keys: frames oracle/camera/*/rgbd, requests oracle/request/*, grasps oracle/grasp/{camera}

@@ -9,7 +9,7 @@ MuJoCo camera frame: p_mj = diag(1, −1, −1) · p_cv, p_world = R · p_mj + t
 from __future__ import annotations
 
 from reasoner_agent.method.result import GraspResult
-from shared.annotations import camera_to_world
+from shared.projection import camera_to_world
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose, RgbdFrame, Vec3
 
 _NO_INTRINSICS = Intrinsics(fx=1.0, fy=1.0, cx=0.0, cy=0.0)

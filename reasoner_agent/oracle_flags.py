@@ -14,10 +14,9 @@ import argparse
 import json
 
 from reasoner_agent.method.config import SCHEDULES
-from reasoner_agent.oracles import ORACLE_NAMES
 from shared.errors import ConfigError
+from shared.oracle_names import HTTP_ORACLES, ORACLE_NAMES
 
-HTTP_ORACLES = ("openai", "ollama")
 # Flags named as the HTTP oracles' config fields they set.
 _HTTP_FLAGS = ("base_url", "model", "api_key", "api_key_env")
 KEY_HELP = ("The API key of openai/ollama is --api-key, else the variable named by --api-key-env, else "

@@ -8,10 +8,7 @@ a point and drew a line. :func:`project_annotations` poses the object with a
 centres, image angles and depths, plus the diameter of the object's bounding
 circle in the image (the normaliser of the paper's NRMSE metric).
 
-Frames: ``FrameRef.T_world_camera`` follows MuJoCo (the camera looks along −z,
-+x right, +y up); the image has u right, v down; pixel (u, v) is a continuous
-coordinate in the frame's intrinsics (``cx = W/2`` puts the optical axis on
-the boundary between the two middle columns, as MuJoCo's renderer does).
+Poses and projections are :mod:`shared.projection`'s.
 
     OracleGraspError
      └── AnnotationError  the model does not compile, names an unknown body, or qpos does not fit
@@ -27,7 +24,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shared.errors import OracleGraspError
-from shared.messages import FrameRef, Intrinsics, Pose, SimModel
+from shared.messages import FrameRef, SimModel
+from shared.projection import Camera
 
 if TYPE_CHECKING:
     import mujoco
@@ -63,24 +61,6 @@ class SceneHint:
     annotations: list[PixelAnnotation] = field(default_factory=list)
     object_diameter_px: float = 0.0  # bounding-circle diameter of the object in the image
     object_name: str = ""  # the library name of the object ("mug"), "" when unknown
-
-
-def wrap_half_turn(angle_rad: float) -> float:
-    """An undirected axis angle folded into [−π/2, π/2) (an axis and its opposite are the same)."""
-    wrapped = float((angle_rad + np.pi / 2) % np.pi - np.pi / 2)
-    # Rounding can land exactly on +π/2, which the half-open range excludes.
-    return -np.pi / 2 if wrapped >= np.pi / 2 else wrapped
-
-
-def pose_matrix(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-    """(R, p) of a Pose: R (3, 3) from its unit quaternion (w, x, y, z), p (3,)."""
-    w, x, y, z = np.asarray(pose.q_wxyz, dtype=float) / np.linalg.norm(pose.q_wxyz)
-    R = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-    return R, np.asarray(pose.p, dtype=float)
 
 
 class _CompiledScene:
@@ -148,7 +128,7 @@ def project_annotations(sim: SimModel, qpos: np.ndarray, frame: FrameRef) -> Sce
         R_world_obj = scene.data.xmat[scene.body_id].reshape(3, 3).copy()
         p_world_obj = scene.data.xpos[scene.body_id].copy()
         surface_world = _posed_points(scene)
-    camera = _Camera(frame)
+    camera = Camera(frame)
     annotations = []
     for ann in sim.annotations:
         centre_world = p_world_obj + R_world_obj @ np.asarray(ann.center, dtype=float)
@@ -159,68 +139,22 @@ def project_annotations(sim: SimModel, qpos: np.ndarray, frame: FrameRef) -> Sce
             annotations.append(PixelAnnotation(u=u, v=v, angle_rad=angle, depth_m=depth, label=ann.label))
     return SceneHint(
         annotations=annotations,
-        object_diameter_px=camera.enclosing_diameter(surface_world),
+        object_diameter_px=_enclosing_diameter(camera, surface_world),
         object_name=sim.object_name,
     )
 
 
-# OpenCV camera axes (x right, y down, z forward) ↔ MuJoCo's (x right, y up, z backward);
-# the flip is its own inverse.
-CV_FROM_MJ = np.diag([1.0, -1.0, -1.0])
+def _enclosing_diameter(camera: Camera, p_world: np.ndarray) -> float:
+    """Diameter (px) of the smallest circle around the projections of the
+    points in front of the camera; 0 when none is."""
+    import cv2
 
-
-def pixel_to_camera(u: float, v: float, depth_m: float, intrinsics: Intrinsics) -> np.ndarray:
-    """Pixel (u, v) at z-depth ``depth_m`` (m) → point (3,) in the OpenCV camera frame."""
-    k = intrinsics
-    return np.array([(u - k.cx) * depth_m / k.fx, (v - k.cy) * depth_m / k.fy, depth_m])
-
-
-def camera_to_world(p_camera_cv, T_world_camera: Pose) -> np.ndarray:
-    """An OpenCV-camera point (m) → the world, through a MuJoCo-convention camera pose."""
-    R, p = pose_matrix(T_world_camera)
-    return R @ (CV_FROM_MJ @ np.asarray(p_camera_cv, dtype=float)) + p
-
-
-class _Camera:
-    """A FrameRef's pinhole camera, in OpenCV axes (x right, y down, z forward)."""
-
-    def __init__(self, frame: FrameRef) -> None:
-        R_world_cam, p_world_cam = pose_matrix(frame.T_world_camera)
-        self.R_cv_world = CV_FROM_MJ @ R_world_cam.T
-        self.p_world_cam = p_world_cam
-        k = frame.intrinsics
-        self.f = np.array([k.fx, k.fy])
-        self.c = np.array([k.cx, k.cy])
-
-    def to_camera(self, p_world: np.ndarray) -> np.ndarray:
-        """Points (N, 3) or (3,) in the world → OpenCV camera frame."""
-        return (np.asarray(p_world) - self.p_world_cam) @ self.R_cv_world.T
-
-    def project_axis(self, p_world: np.ndarray, axis_world: np.ndarray) -> tuple[float, float, float, float] | None:
-        """(u, v, angle of the axis in the image, depth) of a point and a
-        direction through it; None when the point is not in front of the camera."""
-        x, y, z = self.to_camera(p_world)
-        if z <= 1e-6:
-            return None
-        dx, dy, dz = axis_world @ self.R_cv_world.T
-        # Differential of the projection: the image direction the axis takes at that point.
-        du = self.f[0] * (dx * z - x * dz) / z**2
-        dv = self.f[1] * (dy * z - y * dz) / z**2
-        u, v = self.f * np.array([x, y]) / z + self.c
-        return float(u), float(v), wrap_half_turn(np.arctan2(dv, du)), float(z)
-
-    def enclosing_diameter(self, p_world: np.ndarray) -> float:
-        """Diameter (px) of the smallest circle around the projections of the
-        points in front of the camera; 0 when none is."""
-        import cv2
-
-        p_cam = self.to_camera(p_world)
-        p_cam = p_cam[p_cam[:, 2] > 1e-6]
-        if p_cam.shape[0] == 0:
-            return 0.0
-        uv = self.f * p_cam[:, :2] / p_cam[:, 2:3] + self.c
-        _, radius = cv2.minEnclosingCircle(uv.astype(np.float32))
-        return 2.0 * float(radius)
+    p_cam = camera.to_camera(p_world)
+    p_cam = p_cam[p_cam[:, 2] > 1e-6]
+    if p_cam.shape[0] == 0:
+        return 0.0
+    _, radius = cv2.minEnclosingCircle(camera.project(p_cam).astype(np.float32))
+    return 2.0 * float(radius)
 
 
 def _subtree_geoms(model: mujoco.MjModel, body_id: int) -> list[int]:

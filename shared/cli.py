@@ -19,8 +19,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("shared.recording.cli:replay_main", "replay an MCAP log onto the bus"),
     "mcap": ("shared.recording.cli:mcap_main", "MCAP tools: info, recover, export"),
     "predict": ("reasoner_agent.predict", "run ORACLE-Grasp on image files"),
-    "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
-    "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
+    "demo": ("shared.clients.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
+    "eval": ("shared.clients.evaluate", "reproduce the paper's tables on the simulated object library"),
 }
 
 

@@ -17,7 +17,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from shared.annotations import AnnotationError, _compiled, project_annotations, wrap_half_turn
+from shared.annotations import AnnotationError, _compiled, project_annotations
+
+from shared.projection import wrap_half_turn
 from shared.messages import FrameRef, GraspAnnotation, Header, Intrinsics, Pose, SimModel
 
 W, H = 320, 240

@@ -28,7 +28,8 @@ from arm_agent.pick_plan import PickConfig
 from arm_agent.planner import Planner
 from arm_agent.safety import Workspace
 from arm_agent.truth import annotated_grasp
-from arm_agent.world import OBSERVE_Q, TABLE_TOP_Z, annotation_to_world, load_world_mjcf
+from arm_agent.scene import TABLE_TOP_Z
+from arm_agent.world import OBSERVE_Q, annotation_to_world, load_world_mjcf
 from shared import codec
 from shared.keys import Keys
 from shared.messages import (
@@ -378,7 +379,7 @@ def test_auto_runs_picks_on_new_scenes(bus, client_session) -> None:
 
 
 def test_cli_process_serves_the_cell_and_stops_on_sigterm(zenoh_router, client_session, tmp_path) -> None:
-    from tests.conftest import REPO, agent_env
+    from tests.helpers.processes import REPO, agent_env
 
     reasoner = BusReasoner(client_session)
     robot = write_mesh_panda(tmp_path)  # --robot-mjcf: a mesh model in place of the bundled one

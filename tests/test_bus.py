@@ -5,27 +5,16 @@ malformed samples dropped while good ones keep flowing."""
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 
 import zenoh
 
 from shared import codec
 from shared.keys import Keys
 from shared.messages import ArmCommand, Grasp, Header, PickResult
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import start_peer
 from tests.helpers.inbox import Inbox
 
 KEYS = Keys()
-
-
-def start_peer(endpoint: str, ident: str) -> subprocess.Popen:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "tests.helpers.bus_peer", "--mode", "client", "--connect", endpoint, "--ident", ident],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=agent_env(),
-    )
-    assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
-    return proc
 
 
 def test_pubsub_query_liveliness_through_router(zenoh_router, client_session):
@@ -90,7 +79,8 @@ def test_clients_resume_quickly_after_a_router_restart():
     import time
 
     from shared.session import ZenohSettings, open_session
-    from tests.conftest import free_port, start_router
+    from shared.clients.launcher import free_port
+    from tests.helpers.processes import start_router
 
     port = free_port()
     router = start_router(port)

@@ -21,9 +21,9 @@ from shared.images import decode_depth_m, decode_rgb
 from shared.keys import Keys
 from shared.messages import RgbdFrame
 from shared.session import AgentRuntime
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 from tests.helpers.inbox import Inbox
-from tests.test_camera_sim import WORLD, World, put_until_seen
+from tests.helpers.sim_world import WORLD, World, put_until_seen
 
 W, H = 160, 120
 # What each encoding may lose: JPEG a few grey levels, millimetre depth half a millimetre.

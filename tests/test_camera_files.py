@@ -15,7 +15,7 @@ from camera_agent.files import load_frames, write_intrinsics, write_pair
 from shared.images import decode_depth_m, decode_rgb
 from shared.keys import Keys
 from shared.messages import Intrinsics, Pose, RgbdFrame
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 from tests.helpers.inbox import Inbox
 
 H, W = 30, 40

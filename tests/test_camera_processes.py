@@ -19,7 +19,7 @@ from shared import codec
 from shared.images import decode_depth_m
 from shared.keys import Keys
 from shared.messages import ArmCommand, Grasp, GraspRequest, Header, PickResult, Pose, RgbdFrame, SimModel, SimState
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 from tests.helpers.inbox import Inbox
 
 WORLD = "proc"

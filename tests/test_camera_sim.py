@@ -4,53 +4,28 @@ picks up a model change, and waits (logging it) when no state comes."""
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 
 import numpy as np
 import pytest
-import zenoh
 
 from camera_agent import fake_world
 from camera_agent.agent import CameraConfig
 from camera_agent.render import RenderConfig
 from camera_agent.sim_camera import SimCamera, SimCameraConfig
-from shared import codec
 from shared.images import decode_depth_m
-from shared.messages import Header, RgbdFrame, SimModel, SimState
+from shared.messages import Header, RgbdFrame, SimModel
 from shared.session import AgentRuntime
 from tests.helpers.inbox import Inbox
+from tests.helpers.sim_world import WORLD, World, put_until_seen
 
 W, H = 160, 120
-WORLD = "t"
 # A second scene: the same table, a taller box and a second free body (so nq changes too).
 TALL_SCENE = fake_world.SCENE_XML.replace(
     f'size="{fake_world.BOX_HALF} {fake_world.BOX_HALF} {fake_world.BOX_HALF}"',
     f'size="{fake_world.BOX_HALF} {fake_world.BOX_HALF} {2 * fake_world.BOX_HALF}"').replace(
     "</worldbody>", '<body name="extra" pos="0.4 0.3 0.5"><freejoint/><geom type="sphere" size="0.02"/></body>'
                     "</worldbody>")
-
-
-class World:
-    """The test's world owner: a model queryable and a state publisher on one session."""
-
-    def __init__(self, session: zenoh.Session, keys) -> None:
-        self.session, self.keys = session, keys
-        self.model = SimModel(header=Header(), world=WORLD, model_id="short", mjcf=fake_world.SCENE_XML)
-        self.queries = 0
-        self._queryable = session.declare_queryable(keys.sim_model(WORLD), self._on_query, complete=False)
-
-    def _on_query(self, query: zenoh.Query) -> None:
-        self.queries += 1
-        query.reply(self.keys.sim_model(WORLD), codec.encode(self.model), encoding=codec.zenoh_encoding(SimModel))
-
-    def put_state(self, qpos: np.ndarray, *, stamp_ns: int) -> None:
-        state = SimState(header=Header(seq=stamp_ns, stamp_ns=stamp_ns), world=WORLD, model_id=self.model.model_id,
-                         qpos=qpos)
-        self.session.put(self.keys.sim_state(WORLD), codec.encode(state), encoding=codec.zenoh_encoding(SimState))
-
-    def close(self) -> None:
-        self._queryable.undeclare()
 
 
 @pytest.fixture
@@ -84,19 +59,6 @@ def _centre_depth(frame: RgbdFrame) -> float:
 
 def _box_qpos(z_bottom: float) -> np.ndarray:
     return np.array([0.0, 0.0, z_bottom + fake_world.BOX_HALF, 1.0, 0.0, 0.0, 0.0])
-
-
-def put_until_seen(world: World, frames: Inbox, qpos: np.ndarray, *, stamp_ns: int) -> RgbdFrame:
-    """Put a state again and again, as a world does, until a frame of it arrives.
-
-    The first puts may reach the bus before the camera's subscription does."""
-    for _ in range(60):
-        world.put_state(qpos, stamp_ns=stamp_ns)
-        try:
-            return frames.wait_for(lambda _k, f, _s: f.header.stamp_ns == stamp_ns, timeout_s=0.5)[1]
-        except (TimeoutError, queue.Empty):
-            continue
-    raise AssertionError(f"no frame of the state stamped {stamp_ns} in 30 s")
 
 
 def test_only_the_latest_state_is_rendered(camera, world, client_session):

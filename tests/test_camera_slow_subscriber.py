@@ -23,7 +23,8 @@ import pytest
 from shared.keys import Keys
 from shared.messages import RgbdFrame
 from shared.session import ZenohSettings, open_session
-from tests.conftest import REPO, agent_env, free_port
+from shared.clients.launcher import free_port
+from tests.helpers.processes import REPO, agent_env
 from tests.helpers.inbox import Inbox
 
 W, H = 640, 480  # 2.15 MB frames: a few seconds of a queue would be hundreds of MB

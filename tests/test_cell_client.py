@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from shared.cell.client import StepTimeout, _Mailbox
+from shared.clients.client import StepTimeout, _Mailbox
 
 
 def test_wait_takes_messages_but_latest_survives():

@@ -19,10 +19,8 @@ from mcap.reader import make_reader
 from shared.recording.export_foxglove import export_foxglove
 from shared.recording.replay import ReplayConfig, Replayer
 from shared.session import open_session
-from tests.conftest import REPO, agent_env
-from tests.test_mcap_tools import protobuf_decoder
-from tests.test_record_replay import record_while
-from tests.test_replay_reasoning import grasps, reasoner, what_was_decided
+from tests.helpers.processes import REPO, agent_env, reasoner
+from tests.helpers.recording import grasps, protobuf_decoder, record_while, what_was_decided
 
 
 def run_demo(out: Path, oracle: str) -> Path:

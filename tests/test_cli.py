@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from shared.cli import COMMANDS
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:

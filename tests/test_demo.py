@@ -10,7 +10,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 
 def demo(*args: str, **kw) -> subprocess.Popen:

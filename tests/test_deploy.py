@@ -12,7 +12,8 @@ import zenoh
 
 from shared.errors import ConfigError
 from shared.session import ZenohSettings, build_config, open_session
-from tests.conftest import REPO, free_port
+from shared.clients.launcher import free_port
+from tests.helpers.processes import REPO
 from tests.helpers.inbox import Inbox
 
 CONFIGS = sorted((REPO / "deploy").glob("*.json5"))

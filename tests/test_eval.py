@@ -8,7 +8,7 @@ import math
 import subprocess
 import sys
 
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 
 def test_eval_one_object_with_ablations(tmp_path):

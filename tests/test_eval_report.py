@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from shared.annotations import PixelAnnotation, SceneHint
-from shared.cell import report
-from shared.cell.evaluate import Trial, scene_seed, score
-from shared.cell.metrics import axis_error_deg, closest, mae, mean_std, rmse
+from shared.clients import report
+from shared.clients.evaluate import Trial, scene_seed, score
+from shared.clients.metrics import axis_error_deg, closest, mae, mean_std, rmse
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
 
 

@@ -11,7 +11,7 @@ import time
 import pytest
 
 from shared.keys import Keys
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 RUNS = 20
 STOP_WITHIN_S = 2.0
@@ -56,7 +56,7 @@ def alive(session, key: str) -> bool:
 
 def run_agent_cycles(name: str, runs: int, zenoh_router, client_session, tmp_path) -> None:
     argv, role = AGENTS[name]
-    from tests.conftest import free_port
+    from shared.clients.launcher import free_port
 
     for run in range(runs):
         args = [a.format(tmp=tmp_path, run=run, free=f"tcp/127.0.0.1:{free_port()}") for a in argv]

@@ -16,6 +16,7 @@ from shared.images import encode_depth, encode_rgb
 from shared.messages import ArmState, Header, Pose, SimState, replace
 from shared.recording.cli import mcap_main
 from shared.recording.writer import RecordingWriter, WriterConfig
+from tests.helpers.recording import protobuf_decoder
 from tests.helpers.samples import INTR, POSE, all_messages, rgbd_frame
 
 S = 1_000_000_000
@@ -101,17 +102,6 @@ def test_writer_refuses_to_overwrite(tmp_path):
 
 
 # --------------------------------------------------------------------------- export
-
-
-def protobuf_decoder(schema):
-    """A decoder built from the file's own FileDescriptorSet: what any protobuf reader does."""
-    descriptor_pb2 = pytest.importorskip("google.protobuf.descriptor_pb2")
-    from google.protobuf import descriptor_pool, message_factory
-
-    pool = descriptor_pool.DescriptorPool()
-    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
-        pool.Add(file)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString
 
 
 def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):

@@ -12,10 +12,7 @@ from reasoner_agent.method.geometry import (
     aggregate, as_polygon, clip_to_image, iou, masks_axis, polygon_area, polygon_centre, principal_angle,
     wrap_half_turn,
 )
-
-
-def rect(u0, v0, u1, v1):
-    return as_polygon([(u0, v0), (u1, v0), (u1, v1), (u0, v1)])
+from tests.helpers.polygons import rect
 
 
 def closed_form_angle(points):

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from reasoner_agent.method.pipeline import predict_grasp
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from reasoner_agent.overlay import GRASP_RGB, REFINED_RGB, overlay_jpeg, render_overlay
 from shared.messages import GraspOptions, Intrinsics
 

@@ -14,7 +14,7 @@ from reasoner_agent.method.geometry import as_polygon, polygon_centre
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles import make_oracle
 from reasoner_agent.oracles.base import CellAnswer
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from shared.errors import ConfigError
 from shared.messages import GraspOptions, Intrinsics
 

@@ -10,7 +10,7 @@ import pytest
 from reasoner_agent.method.rounds import make_views
 from reasoner_agent.method.views import Region, identity_view, make_view
 from reasoner_agent.oracles.base import Oracle
-from reasoner_agent.oracles.scripted import ScriptedOracle, cell_at
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle, cell_at
 from shared.errors import ConfigError
 
 RGB = np.zeros((480, 640, 3), np.uint8)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from reasoner_agent.method.stopping import converged, crop_region, union_diameter
-from tests.test_method_geometry import rect
+from tests.helpers.polygons import rect
 
 CELLS = [rect(100, 100, 200, 180), rect(150, 120, 250, 200), rect(120, 90, 220, 150)]
 

@@ -10,7 +10,8 @@ import pytest
 from arm_agent import franka
 from arm_agent.objects import LIBRARY, get_object, object_names
 from arm_agent.objects.base import MAX_GRASP_WIDTH_M, MAX_MASS_KG, MIN_MASS_KG, ObjectSpec, box, grasp
-from arm_agent.world import OBJECT_BODY, TABLE_TOP_Z, World
+from arm_agent.scene import OBJECT_BODY, TABLE_TOP_Z
+from arm_agent.world import World
 from shared.errors import ConfigError
 
 REQUIRED = ("mug", "hammer", "frying pan", "kitchen knife", "screwdriver", "brush", "kettle", "spatula", "wrench",

@@ -17,8 +17,8 @@ import pytest
 
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles import make_oracle
-from reasoner_agent.oracles.along_part import MIN_SHARE, PartAxis
-from reasoner_agent.oracles.annotation import AnnotationConfig, AnnotationOracle, part_shares
+from reasoner_agent.oracles.geometric.along_part import MIN_SHARE, PartAxis
+from reasoner_agent.oracles.geometric.annotation import AnnotationConfig, AnnotationOracle, part_shares
 from reasoner_agent.oracles.base import GridView, Oracle, OracleError, PixelAnnotation, SceneHint
 from shared.annotations import project_annotations
 from shared.errors import ConfigError

@@ -21,10 +21,10 @@ import pytest
 
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles import geometric, make_oracle
-from reasoner_agent.oracles.along_part import MIN_SHARE
+from reasoner_agent.oracles.geometric.along_part import MIN_SHARE
 from reasoner_agent.oracles.base import GridView, Oracle, PixelAnnotation, SceneHint
-from reasoner_agent.oracles.geometric import GeometricOracle
-from reasoner_agent.oracles.segmentation import SegmentationConfig
+from reasoner_agent.oracles.geometric.oracle import GeometricOracle
+from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig
 from shared.errors import ConfigError
 
 W, H = 640, 480

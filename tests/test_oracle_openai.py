@@ -16,15 +16,15 @@ import numpy as np
 import pytest
 
 from reasoner_agent.oracles.base import GridView, OracleError, OracleUnavailable
-from reasoner_agent.oracles.chat import cell_regex
-from reasoner_agent.oracles.fake_replies import grid_from_prompt
-from reasoner_agent.oracles.fake_server import FakeLmmServer, Fault
-from reasoner_agent.oracles.ollama import OllamaConfig, OllamaOracle
-from reasoner_agent.oracles.openai import OpenAIConfig, OpenAIOracle
-from reasoner_agent.oracles.reply import parse_cell_reply
-from reasoner_agent.oracles.transport import ServerRejected, retry_after_s
+from reasoner_agent.oracles.chat.oracle import cell_regex
+from reasoner_agent.oracles.fakes.replies import grid_from_prompt
+from reasoner_agent.oracles.fakes.server import FakeLmmServer, Fault
+from reasoner_agent.oracles.chat.ollama import OllamaConfig, OllamaOracle
+from reasoner_agent.oracles.chat.openai import OpenAIConfig, OpenAIOracle
+from reasoner_agent.oracles.chat.reply import parse_cell_reply
+from reasoner_agent.oracles.chat.transport import ServerRejected, retry_after_s
 from shared.errors import ConfigError
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 PROMPT = "Pick the best grasp cell of this grid of 4 columns and 3 rows. Answer GRID_CELL: <n> then EXPLANATION."
 
@@ -331,7 +331,7 @@ def test_grid_size_read_from_prompts():
 
 
 def test_fake_server_command_line():
-    proc = subprocess.Popen([sys.executable, "-m", "reasoner_agent.oracles.fake_server", "--port", "0",
+    proc = subprocess.Popen([sys.executable, "-m", "reasoner_agent.oracles.fakes.server", "--port", "0",
                              "--delay", "0.05", "--target", "0.9,0.1"],
                             stdout=subprocess.PIPE, text=True, cwd=REPO, env=agent_env())
     try:

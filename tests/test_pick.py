@@ -17,7 +17,8 @@ from arm_agent.objects import object_names
 from arm_agent.pick_plan import PickConfig, grasp_height, plan_pick
 from arm_agent.safety import Expectation, GraspRefused, vet
 from arm_agent.truth import annotated_grasp, camera_frame, object_extent, off_object_point
-from arm_agent.world import OBJECT_BODY, OBSERVE_Q, TABLE_TOP_Z
+from arm_agent.scene import OBJECT_BODY, TABLE_TOP_Z
+from arm_agent.world import OBSERVE_Q
 from shared.messages import replace
 from tests.helpers.mesh_panda import write_mesh_panda
 

@@ -121,7 +121,7 @@ def test_errors_are_one_clear_line(files, case):
 
 
 def test_openai_oracle_end_to_end_with_an_api_key_and_both_schedules(files):
-    from reasoner_agent.oracles.fake_server import FakeLmmServer
+    from reasoner_agent.oracles.fakes.server import FakeLmmServer
 
     common = ["--rgb", str(files["rgb.png"]), "--depth", str(files["depth.png"]), "--intrinsics",
               str(files["k.json"]), "--json", "--oracle", "openai", "--model", "fake-vision", "--api-key", "sk-flag"]

@@ -18,15 +18,15 @@ import pytest
 from reasoner_agent.agent import ReasonerAgent, ReasonerConfig
 from reasoner_agent.grasp_wire import p_world_from_camera
 from reasoner_agent.method.config import MethodConfig
-from reasoner_agent.oracles.fake_server import FakeLmmServer
-from reasoner_agent.oracles.openai import OpenAIConfig, OpenAIOracle
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.server import FakeLmmServer
+from reasoner_agent.oracles.chat.openai import OpenAIConfig, OpenAIOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from shared import codec
 from shared.images import encode_depth, encode_rgb
 from shared.keys import Keys
 from shared.messages import Grasp, GraspOptions, GraspRequest, Header, Intrinsics, Pose, RgbdFrame
 from shared.session import AgentRuntime
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 from tests.helpers.inbox import Inbox
 
 KEYS = Keys()
@@ -298,7 +298,7 @@ SCENE_XML = """<mujoco model="tiny">
 
 
 def test_annotation_oracle_gets_the_projected_scene_hint(client_settings, client_session):
-    from reasoner_agent.oracles.annotation import AnnotationOracle
+    from reasoner_agent.oracles.geometric.annotation import AnnotationOracle
     from shared.messages import GraspAnnotation, SimModel, SimState
 
     model = SimModel(header=Header.now(), world="cell", model_id="m-7", mjcf=SCENE_XML, object_name="box",
@@ -372,7 +372,7 @@ def test_requests_are_served_in_arrival_order(client_settings, client_session):
 
 
 def test_a_hanging_lmm_server_never_blocks_frame_intake(client_settings, client_session):
-    from reasoner_agent.oracles.fake_server import Fault
+    from reasoner_agent.oracles.fakes.server import Fault
 
     grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
     with FakeLmmServer() as server:
@@ -392,7 +392,7 @@ def test_a_hanging_lmm_server_never_blocks_frame_intake(client_settings, client_
 
 
 def test_zenoh_cli_gets_the_latest_grasp_of_each_camera(client_settings, client_session, zenoh_router):
-    from tests.test_zenoh_cli_plugin import zenoh_cli
+    from tests.helpers.processes import zenoh_cli
 
     grasps = Inbox(client_session, KEYS.grasp("*"), Grasp)
     with running_agent(client_settings, ScriptedOracle.aiming_at([HANDLE])) as agent:

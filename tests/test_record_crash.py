@@ -18,8 +18,8 @@ from mcap.reader import NonSeekingReader, make_reader
 from shared import codec
 from shared.messages import ArmState, Header
 from shared.session import open_session
-from tests.conftest import REPO, agent_env
-from tests.test_record_replay import wait_matched
+from tests.helpers.processes import REPO, agent_env
+from tests.helpers.recording import wait_matched
 
 KEY = "oracle/arm/panda/state"
 RATE_HZ = 100.0

@@ -8,20 +8,17 @@ import os
 import threading
 from pathlib import Path
 
-import zenoh
 from mcap.reader import make_reader
 
 from shared import codec
 from shared.messages import ArmState, Header
 from shared.recording import well_known as wk
-from shared.recording.recorder import Recorder, RecorderConfig, publish_time_ns
+from shared.recording.recorder import publish_time_ns
 from shared.recording.replay import ReplayConfig, Replayer
-from shared.recording.writer import RecordingWriter, WriterConfig
 from shared.session import open_session
+from tests.helpers.recording import Sample, publish, record_while
 from tests.helpers.samples import all_messages
 
-Sample = tuple[str, bytes, str]  # key, payload, Zenoh encoding
-WAIT_S = 20.0
 
 
 def cell_samples() -> list[Sample]:
@@ -45,41 +42,6 @@ def cell_samples() -> list[Sample]:
         ("oracle/arm/panda/state", codec.encode(state), codec.zenoh_encoding(state)),
     ]
     return samples
-
-
-def wait_matched(publisher: zenoh.Publisher, timeout_s: float = WAIT_S) -> None:
-    """Block until the publisher sees a subscriber (the recorder's), via a matching listener."""
-    matched = threading.Event()
-    listener = publisher.declare_matching_listener(lambda status: status.matching and matched.set())
-    try:
-        if not publisher.matching_status:
-            assert matched.wait(timeout_s), f"no subscriber for {publisher.key_expr} in {timeout_s} s"
-    finally:
-        listener.undeclare()
-
-
-def publish(session: zenoh.Session, samples: list[Sample]) -> None:
-    publishers: dict[str, zenoh.Publisher] = {}
-    try:
-        for key, _, _ in samples:
-            if key not in publishers:
-                publishers[key] = session.declare_publisher(
-                    key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
-                wait_matched(publishers[key])
-        for key, payload, encoding in samples:
-            publishers[key].put(payload, encoding=encoding)
-    finally:
-        for pub in publishers.values():
-            pub.undeclare()
-
-
-def record_while(session: zenoh.Session, path: Path, expected: int, produce, **recorder_options) -> Recorder:
-    """Record into ``path`` while ``produce()`` runs, until ``expected`` messages are written."""
-    config = RecorderConfig(keys=recorder_options.pop("keys", ("oracle/**",)), **recorder_options)
-    with RecordingWriter(WriterConfig(path=path)) as writer, Recorder(session, writer, config=config) as recorder:
-        produce()
-        assert recorder.wait_written(expected, timeout_s=WAIT_S), recorder.stats
-    return recorder
 
 
 def read_back(path: Path) -> list[tuple[str, str, bytes, int, int]]:

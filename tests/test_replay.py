@@ -22,7 +22,7 @@ from shared.recording.replay import ReplayConfig, Replayer, remap_key
 from shared.recording.terminal import KeyControl
 from shared.recording.writer import RecordingWriter, WriterConfig
 from shared.session import open_session
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 S = 1_000_000_000
 T0 = 1_765_000_000 * S

@@ -5,24 +5,19 @@ passed on the wall clock (a replay is always later than the recording)."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import threading
 import time
-from contextlib import contextmanager
-from pathlib import Path
 
 import cv2
 import numpy as np
-from mcap.reader import make_reader
 
 from shared import codec
 from shared.images import encode_depth, encode_rgb
-from shared.messages import Grasp, GraspRequest, Header, Intrinsics, Pose, RgbdFrame, replace
+from shared.messages import GraspRequest, Header, Intrinsics, Pose, RgbdFrame, replace
 from shared.recording.replay import ReplayConfig, Replayer
 from shared.session import open_session
-from tests.conftest import REPO, agent_env
-from tests.test_record_replay import Sample, publish, record_while
+from tests.helpers.processes import reasoner
+from tests.helpers.recording import Sample, grasps, publish, record_while, what_was_decided
 
 # What the arm gives a request (its grasp timeout), shortened: the test waits for it to pass.
 BUDGET_NS = 4_000_000_000
@@ -59,39 +54,10 @@ def cell_traffic() -> list[Sample]:
     return samples
 
 
-@contextmanager
-def reasoner(endpoint: str, oracle: str = "geometric"):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "reasoner_agent", "--oracle", oracle, "--no-overlay",
-         "--mode", "client", "--connect", endpoint],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO, env=agent_env(),
-    )
-    try:
-        line = proc.stdout.readline()
-        assert line.startswith("reasoner ready"), line
-        yield proc
-    finally:
-        proc.terminate()
-        proc.wait(20)
-
-
 def deadlines_passed(traffic: list[Sample]) -> None:
     """Return once every request's deadline is behind the wall clock."""
     last = max(codec.decode(p, GraspRequest).deadline_wall_ns for k, p, _ in traffic if k.startswith("oracle/request/"))
     threading.Event().wait(max(0.0, (last - time.time_ns()) / 1e9 + 0.05))  # waiting for the clock, not for a process
-
-
-def grasps(path: Path) -> list[Grasp]:
-    with open(path, "rb") as stream:
-        return [codec.decode(m.data, Grasp) for _, ch, m in make_reader(stream).iter_messages(log_time_order=True)
-                if ch.topic.startswith("oracle/grasp/")]
-
-
-def what_was_decided(g: Grasp) -> tuple:
-    """Everything of a grasp but its own header and timings."""
-    picks = [(p.round, p.grid, p.cell, p.polygon, p.skipped) for p in g.picks]
-    return (g.request_id, g.status, g.error, g.frame, g.pixel, g.refined_pixel, g.angle_rad, g.depth_m, g.p_camera,
-            g.p_world, picks, g.scene_context, g.stopped_early, g.queries, g.oracle, g.model)
 
 
 def test_replayed_frames_and_requests_give_the_recorded_grasps(zenoh_router, client_settings, tmp_path):

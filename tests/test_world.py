@@ -12,8 +12,8 @@ import pytest
 from arm_agent import franka
 from arm_agent.objects import object_names
 from arm_agent.truth import object_extent
-from arm_agent.world import (CAMERAS, OBJECT_BODY, OBSERVE_Q, TABLE_TOP_Z, World, WorldConfig, draw_scene,
-                             load_world_mjcf)
+from arm_agent.scene import CAMERAS, OBJECT_BODY, TABLE_TOP_Z, WorldConfig, draw_scene
+from arm_agent.world import OBSERVE_Q, World, load_world_mjcf
 from shared.codec import decode, encode
 from shared.errors import ConfigError
 from shared.messages import SimModel, SimState

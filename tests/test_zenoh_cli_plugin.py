@@ -3,22 +3,14 @@
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 
 from shared import codec
 from shared.cli_codec import decode_to_json
 from shared.messages import Header, Image, Intrinsics, RgbdFrame, SimState
-from tests.test_bus import start_peer
-
-
-def zenoh_cli() -> str:
-    exe = Path(sys.executable).with_name("zenoh")
-    return str(exe) if exe.exists() else shutil.which("zenoh")
+from tests.helpers.processes import start_peer, zenoh_cli
 
 
 def test_zenoh_get_prints_one_json_line_per_grasp(zenoh_router):

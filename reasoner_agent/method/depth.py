@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.annotations import pixel_to_camera
+from shared.projection import pixel_to_camera
 from shared.messages import Intrinsics
 
 

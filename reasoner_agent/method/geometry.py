@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from shared.annotations import wrap_half_turn
+from shared.projection import wrap_half_turn
 
 # Below this spread (px²) the centres give no direction (e.g. every pick the same cell).
 DEGENERATE_VARIANCE_PX2 = 1e-6

@@ -3,6 +3,10 @@
 Backends are imported only when asked for, so a machine without a model
 server (or without one backend's dependencies) still runs the others.
 
+Backends live by family: ``geometric/`` (the geometric and annotation
+oracles, no weights), ``chat/`` (LMM servers over HTTP), ``fakes/``
+(scripted answers and a scripted LMM server for tests and replays).
+
 - ``scripted``: answers from a script (tests, replays of ``predict --json``);
   options ``script`` (a JSON file) or ``answers``, ``context``;
 - ``geometric``: reasons from the RGB-D pixels, no weights;
@@ -21,15 +25,16 @@ import importlib
 
 from reasoner_agent.oracles.base import Oracle
 from shared.errors import ConfigError
+from shared.oracle_names import ORACLE_NAMES
 
 BACKENDS = {
-    "scripted": "reasoner_agent.oracles.scripted",
-    "geometric": "reasoner_agent.oracles.geometric",
-    "annotation": "reasoner_agent.oracles.annotation",
-    "openai": "reasoner_agent.oracles.openai",
-    "ollama": "reasoner_agent.oracles.ollama",
+    "scripted": "reasoner_agent.oracles.fakes.scripted",
+    "geometric": "reasoner_agent.oracles.geometric.oracle",
+    "annotation": "reasoner_agent.oracles.geometric.annotation",
+    "openai": "reasoner_agent.oracles.chat.openai",
+    "ollama": "reasoner_agent.oracles.chat.ollama",
 }
-ORACLE_NAMES = tuple(BACKENDS)
+# Keyed by shared.oracle_names.ORACLE_NAMES (a test keeps the two the same).
 
 
 def make_oracle(name: str, **opts) -> Oracle:
@@ -65,7 +70,7 @@ def _build(module, name: str, opts: dict) -> Oracle:
 
 
 def _scripted(*, script: str | None = None, **opts) -> Oracle:
-    from reasoner_agent.oracles.scripted import ScriptedOracle
+    from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 
     if script is not None:
         return ScriptedOracle.from_file(script, **opts)

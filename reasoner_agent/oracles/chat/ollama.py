@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from reasoner_agent.oracles.chat import ChatConfig, ChatOracle, grp_schema
+from reasoner_agent.oracles.chat.oracle import ChatConfig, ChatOracle, grp_schema
 from shared.errors import ConfigError
 
 DEFAULT_BASE_URL = "http://127.0.0.1:11434"

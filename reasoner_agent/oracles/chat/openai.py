@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from reasoner_agent.oracles.chat import ChatConfig, ChatOracle, cell_regex, grp_schema
+from reasoner_agent.oracles.chat.oracle import ChatConfig, ChatOracle, cell_regex, grp_schema
 
 DEFAULT_BASE_URL = "http://127.0.0.1:8000/v1"
 

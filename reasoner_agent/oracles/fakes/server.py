@@ -8,7 +8,7 @@ in the error-body shapes of OpenAI, old vLLM and Ollama, and hangs that
 answer nothing. Tests, benchmarks and replay runs use it as the LMM; a user
 runs it to try the cell without a GPU::
 
-    python -m reasoner_agent.oracles.fake_server --port 8000 --delay 0.93
+    python -m reasoner_agent.oracles.fakes.server --port 8000 --delay 0.93
 
 Replies come from a script (queued texts and faults, used first, one per
 request) and then from a responder, by default :func:`target_responder`:
@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any, Callable
 
-from reasoner_agent.oracles.fake_replies import (
+from reasoner_agent.oracles.fakes.replies import (
     ERROR_STYLES, ChatRequest, completion_body, error_body, read_request, target_responder,
 )
 
@@ -253,7 +253,7 @@ class _Handler(BaseHTTPRequestHandler):
 def main(argv: list[str] | None = None) -> int:
     """Serve until SIGINT/SIGTERM; prints the base URL first (for scripts)."""
     parser = argparse.ArgumentParser(
-        prog="python -m reasoner_agent.oracles.fake_server",
+        prog="python -m reasoner_agent.oracles.fakes.server",
         description="A scripted OpenAI-compatible (and Ollama /api/chat) vision LMM server for trying the cell "
                     "without a GPU. GRP replies name the cell holding a fixed point of the view.")
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")

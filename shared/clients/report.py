@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from shared.annotations import SceneHint
-from shared.cell.metrics import mae, mean_std, rmse
+from shared.clients.metrics import mae, mean_std, rmse
 
 TABLE2_COLUMNS = [  # (title, variant, metric)
     ("RMSE w/o GR (mm)", "no_gr", "pos"),

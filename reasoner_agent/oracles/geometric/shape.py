@@ -10,7 +10,7 @@ wins. The grasp region is then a heat map over the image (work resolution):
 on the handle, peaked at its middle and away from the body; with depth, a
 thin bar standing over the body (a kettle's arched handle) comes first; without a handle,
 on the body's interior around its centroid, the most stable place to hold.
-The grasp region also has an axis (:class:`~reasoner_agent.oracles.along_part.PartAxis`):
+The grasp region also has an axis (:class:`~reasoner_agent.oracles.geometric.along_part.PartAxis`):
 through the heat's centre, along the principal axis of the handle, or of the
 whole object when there is none, as long as that part is. A part joined to the
 body along its own long side (a cap or a knob that the opening cut across)
@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.along_part import PartAxis
-from reasoner_agent.oracles.segmentation import SegmentationConfig, find_object, resize_to, work_scale
+from reasoner_agent.oracles.geometric.along_part import PartAxis
+from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, find_object, resize_to, work_scale
 
 MIN_BODY_RADIUS_PX = 2.0  # below this (work pixels) an object is too small to have parts
 # A handle over the top: a bar among the points within TOP_BAND (of the height, at least

@@ -16,13 +16,12 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from shared.cell.client import CellClient, StepTimeout
-from shared.cell.launcher import AgentDied, AgentSpec, Cell, interrupt_on_sigterm
+from shared.clients.client import CellClient, StepTimeout
+from shared.clients.launcher import AgentDied, AgentSpec, Cell, interrupt_on_sigterm
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
+from shared.oracle_names import CELL_ORACLES, HTTP_ORACLES
 from shared.session import AgentRuntime
-
-ORACLES = ("geometric", "annotation", "openai", "ollama")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -40,9 +39,9 @@ class CellOptions:
     robot_mjcf: str = ""
 
     def __post_init__(self) -> None:
-        if self.oracle not in ORACLES:
-            raise OracleGraspError(f"--oracle {self.oracle!r}: expected one of {list(ORACLES)}")
-        if self.oracle in ("openai", "ollama") and not self.base_url:
+        if self.oracle not in CELL_ORACLES:
+            raise OracleGraspError(f"--oracle {self.oracle!r}: expected one of {list(CELL_ORACLES)}")
+        if self.oracle in HTTP_ORACLES and not self.base_url:
             raise OracleGraspError(f"--oracle {self.oracle} needs --base-url (e.g. http://gpu-host:8000/v1) and --model")
 
 
@@ -66,7 +65,7 @@ def cell_specs(opts: CellOptions) -> list[AgentSpec]:
 
 
 def add_cell_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--oracle", choices=ORACLES, default="geometric",
+    p.add_argument("--oracle", choices=CELL_ORACLES, default="geometric",
                    help="geometric (embedded, default), annotation (sim ground truth: the method's ceiling), openai/ollama (an LMM server)")
     p.add_argument("--base-url", default="", help="LMM server for --oracle openai/ollama, e.g. http://gpu-host:8000/v1")
     p.add_argument("--model", default="", help="model name on the LMM server")

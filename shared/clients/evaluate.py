@@ -17,13 +17,15 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
-from shared.annotations import SceneHint, pixel_to_camera, project_annotations
-from shared.cell import report
-from shared.cell.client import CellClient, StepTimeout
-from shared.cell.demo import add_cell_arguments, cell_options, cell_specs, default_out
-from shared.cell.launcher import AgentDied, Cell, interrupt_on_sigterm
-from shared.cell.metrics import axis_error_deg, closest
-from shared.cell.progress import Progress
+from shared.annotations import SceneHint, project_annotations
+
+from shared.projection import pixel_to_camera
+from shared.clients import report
+from shared.clients.client import CellClient, StepTimeout
+from shared.clients.demo import add_cell_arguments, cell_options, cell_specs, default_out
+from shared.clients.launcher import AgentDied, Cell, interrupt_on_sigterm
+from shared.clients.metrics import axis_error_deg, closest
+from shared.clients.progress import Progress
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.messages import Grasp, GraspOptions, SimModel, SimState

@@ -1,5 +1,5 @@
 """The geometric oracle's words: the SCP sentence and the GRP explanations,
-built from an :class:`~reasoner_agent.oracles.shape.ObjectShape`.
+built from an :class:`~reasoner_agent.oracles.geometric.shape.ObjectShape`.
 
 Directions are the image's (left, right, top, bottom), as a person looking
 at the picture would say them.
@@ -12,7 +12,7 @@ import math
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.shape import ObjectShape
+from reasoner_agent.oracles.geometric.shape import ObjectShape
 
 SIDES = ("right", "upper right", "top", "upper left", "left", "lower left", "bottom", "lower right")
 # OpenCV hue (0..180) upper bounds and their names.

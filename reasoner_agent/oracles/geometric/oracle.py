@@ -1,12 +1,12 @@
 """The geometric oracle: both questions answered from the pixels alone, so the
 cell runs end to end with no network and no weights.
 
-It finds the principal object (:mod:`~reasoner_agent.oracles.segmentation`),
+It finds the principal object (:mod:`~reasoner_agent.oracles.geometric.segmentation`),
 its handle-like part or the stable centre of its body
-(:mod:`~reasoner_agent.oracles.shape`), and answers a GRP with a cell that
+(:mod:`~reasoner_agent.oracles.geometric.shape`), and answers a GRP with a cell that
 shows that grasp region: by default, as an LMM that sees the part picks,
 one of the cells holding a fair share of it, chosen along its axis with the
-pick's number (:mod:`~reasoner_agent.oracles.along_part`), so the centres of
+pick's number (:mod:`~reasoner_agent.oracles.geometric.along_part`), so the centres of
 a run spread along the part; with ``picks="best-share"``, the cell holding
 the most of it every time.
 
@@ -34,11 +34,11 @@ from typing import Generic, TypeVar
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.along_part import PartAxis, choose_cell
+from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
-from reasoner_agent.oracles.segmentation import SegmentationConfig, resize_to, work_scale, work_size
-from reasoner_agent.oracles.shape import ObjectShape, analyse
-from reasoner_agent.oracles.wording import describe_shape, explain_pick
+from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, resize_to, work_scale, work_size
+from reasoner_agent.oracles.geometric.shape import ObjectShape, analyse
+from reasoner_agent.oracles.geometric.wording import describe_shape, explain_pick
 from shared.errors import ConfigError
 
 MAX_MEAN_GREY_DIFFERENCE = 12.0  # a view and a warped source closer than this show the same frame

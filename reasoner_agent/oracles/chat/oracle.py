@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 
 from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
-from reasoner_agent.oracles.reply import clean_description, parse_cell_reply
-from reasoner_agent.oracles.transport import JsonClient, RetryPolicy, ServerFailed
+from reasoner_agent.oracles.chat.reply import clean_description, parse_cell_reply
+from reasoner_agent.oracles.chat.transport import JsonClient, RetryPolicy, ServerFailed
 from shared.errors import ConfigError
 from shared.images import encode_rgb
 

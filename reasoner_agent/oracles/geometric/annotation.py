@@ -14,7 +14,7 @@ carries: annotations hold no length, and pixels no metres without the
 intrinsics) and a quarter of that across. The default 0.5 is the middle of
 the cell's library, whose grasp parts span from 0.3 (a mug's handle) to 0.9
 (a box's side, a remote's body) of their object's diameter. Picks choose among the cells that show the bar the
-way an LMM that sees the part does (:mod:`~reasoner_agent.oracles.along_part`):
+way an LMM that sees the part does (:mod:`~reasoner_agent.oracles.geometric.along_part`):
 their centres spread along the axis, which the method's PCA reads. With
 ``part_length_rel`` 0 every pick is the cell holding the centre itself.
 Optional seeded noise on the centre (pixels, or a fraction of the object's
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.along_part import PartAxis, choose_cell
+from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, OracleError, PixelAnnotation, SceneHint
 from shared.errors import ConfigError
 
