@@ -20,9 +20,10 @@ import numpy as np
 import pytest
 
 from reasoner_agent.method.pipeline import predict_grasp
-from reasoner_agent.oracles import geometric, make_oracle
-from reasoner_agent.oracles.geometric.along_part import MIN_SHARE
+from reasoner_agent.oracles import make_oracle
 from reasoner_agent.oracles.base import GridView, Oracle, PixelAnnotation, SceneHint
+from reasoner_agent.oracles.geometric import oracle as geometric
+from reasoner_agent.oracles.geometric.along_part import MIN_SHARE
 from reasoner_agent.oracles.geometric.oracle import GeometricOracle
 from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig
 from shared.errors import ConfigError
