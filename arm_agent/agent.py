@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from arm_agent.cell import Cell, CellConfig
+from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.cycle import PickCycle
 from arm_agent.rate import RateTimer
 from shared import codec
@@ -36,7 +36,7 @@ from shared.session import AgentRuntime
 class ArmConfig:
     world: str = "cell"
     arm: str = "panda"
-    cell: CellConfig = field(default_factory=CellConfig)
+    workcell: WorkcellConfig = field(default_factory=WorkcellConfig)
     grasp_timeout_s: float = 60.0
     sim_rate_hz: float = 40.0
     arm_rate_hz: float = 60.0
@@ -91,11 +91,11 @@ class HaltToken:
 class ArmAgent:
     """Run with ``agent.run()`` (blocks until ``rt.stop``) or ``start()``/``close()``."""
 
-    def __init__(self, rt: AgentRuntime, config: ArmConfig | None = None, *, cell: Cell | None = None) -> None:
+    def __init__(self, rt: AgentRuntime, config: ArmConfig | None = None, *, workcell: Workcell | None = None) -> None:
         self.rt = rt
         self.config = config or ArmConfig()
         self.keys = rt.keys
-        self.cell = cell or Cell(self.config.cell)
+        self.workcell = workcell or Workcell(self.config.workcell)
         self.halt = Halt(rt.stop)
         self.commands: queue.Queue[tuple[ArmCommand, int]] = queue.Queue()
         self.grasps: queue.Queue[tuple[int, Grasp]] = queue.Queue()
@@ -116,7 +116,7 @@ class ArmAgent:
         self._thread = threading.Thread(target=self._loop, name="arm-sim", daemon=True)
         self._thread.start()
         rt.log.info("arm %s ready in world %s: object %s, model %s", cfg.arm, cfg.world,
-                    self.cell.object_name, self.cell.model_id)
+                    self.workcell.object_name, self.workcell.model_id)
 
     def run(self) -> None:
         self.start()
@@ -172,7 +172,7 @@ class ArmAgent:
         halted = self.halt.token(stamp)
         log = self.rt.log
         if cmd.command == "stop":
-            self.cell.sim.hold_here()
+            self.workcell.sim.hold_here()
             log.info("stop: holding at the current pose")
             self.publish_state("stopped", force=True)
             return
@@ -200,15 +200,15 @@ class ArmAgent:
                 self.cycle.publish_error(cmd.request_id, reason)
 
     def reset(self, *, seed: int, object_name: str) -> None:
-        self.cell.reset(seed=None if seed < 0 else seed, object_name=object_name)
+        self.workcell.reset(seed=None if seed < 0 else seed, object_name=object_name)
         self._model_reply = self._encode_model()
         self._put_model()
-        self.rt.log.info("new scene: %s (seed %d, model %s)", self.cell.object_name, self.cell.seed, self.cell.model_id)
+        self.rt.log.info("new scene: %s (seed %d, model %s)", self.workcell.object_name, self.workcell.seed, self.workcell.model_id)
         self.publish_state("idle", force=True)
 
     def idle_tick(self, mode: str) -> None:
         """Hold still for one control tick at real time, publishing what is due."""
-        self.cell.idle_step()
+        self.workcell.idle_step()
         self.publish_state(mode)
 
     def publish_state(self, mode: str, *, force: bool = False) -> None:
@@ -219,14 +219,14 @@ class ArmAgent:
         timers["arm"].rate_hz = cfg.arm_rate_hz if mode in ("moving", "picking") else cfg.idle_arm_rate_hz
         if timers["sim"].due(now) or force:
             self._seq["sim"] += 1
-            self.rt.put(self.keys.sim_state(cfg.world), self.cell.sim_state(cfg.world, seq=self._seq["sim"]), drop=True)
+            self.rt.put(self.keys.sim_state(cfg.world), self.workcell.sim_state(cfg.world, seq=self._seq["sim"]), drop=True)
         if timers["arm"].due(now) or force:
             self._seq["arm"] += 1
-            self.rt.put(self.keys.arm_state(cfg.arm), self.cell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"]),
+            self.rt.put(self.keys.arm_state(cfg.arm), self.workcell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"]),
                         drop=True)
 
     def _encode_model(self) -> tuple[bytes, str]:
         """The current scene's SimModel, encoded once per scene: queries and puts reuse it."""
-        model = self.cell.sim_model(self.config.world)
+        model = self.workcell.sim_model(self.config.world)
         return codec.encode(model), codec.zenoh_encoding(model)
 

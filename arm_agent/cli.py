@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from arm_agent.agent import ArmAgent, ArmConfig
-from arm_agent.cell import CellConfig
+from arm_agent.workcell import WorkcellConfig
 from arm_agent.objects import object_names
 from arm_agent.scene import robot_mjcf_path
 from shared.errors import ConfigError
@@ -52,9 +52,9 @@ def _mjcf(value: str) -> str:
 def config_from_args(args: argparse.Namespace) -> ArmConfig:
     if args.object and args.object not in object_names():
         raise ConfigError(f"--object {args.object!r}: expected one of {', '.join(object_names())}")
-    cell = CellConfig(seed=args.seed, object_name=args.object, realtime=args.realtime, speed=args.speed,
+    workcell = WorkcellConfig(seed=args.seed, object_name=args.object, realtime=args.realtime, speed=args.speed,
                       robot_mjcf=args.robot_mjcf)
-    return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s)
+    return ArmConfig(world=args.world, arm=args.arm, workcell=workcell, grasp_timeout_s=args.grasp_timeout_s)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -46,11 +46,11 @@ class PickCycle:
 
     def go_observe(self, halted: "HaltToken", *, mode: str, camera: str = "overhead") -> bool:
         """Move to the observe pose of ``camera`` (if not there); False when stopped."""
-        cell = self.agent.cell
-        if not cell.at_observe(camera):
-            plan = cell.plan_observe(camera)
+        workcell = self.agent.workcell
+        if not workcell.at_observe(camera):
+            plan = workcell.plan_observe(camera)
             self.publish_trajectory(plan, request_id="")
-            run = cell.run(plan, stop=halted, on_tick=lambda _seg: self.agent.publish_state(mode))
+            run = workcell.run(plan, stop=halted, on_tick=lambda _seg: self.agent.publish_state(mode))
             if not run.completed:
                 self.agent.publish_state("stopped", force=True)
                 return False
@@ -66,17 +66,17 @@ class PickCycle:
             self.pick(replace(cmd, request_id=f"{base}-{i + 1}"), halted)
 
     def pick(self, cmd: ArmCommand, halted: "HaltToken") -> PickResult:
-        agent, cell = self.agent, self.agent.cell
+        agent, workcell = self.agent, self.agent.workcell
         request_id = cmd.request_id or _new_id()
         started = time.perf_counter()
         if not self.go_observe(halted, mode="moving", camera=cmd.camera):
             return self.publish_stopped(request_id, "stopped on the way to the observe pose")
-        expect = Expectation(request_id=request_id, not_before_ns=cell.sim.time_ns,
+        expect = Expectation(request_id=request_id, not_before_ns=workcell.sim.time_ns,
                              deadline_wall_ns=time.time_ns() + int(agent.config.grasp_timeout_s * 1e9))
         self._remember(expect)
         agent.publish_state("picking", force=True)
         agent.rt.put(agent.keys.request(cmd.camera), GraspRequest(
-            header=Header.now(stamp_ns=cell.sim.time_ns), request_id=request_id, camera=cmd.camera,
+            header=Header.now(stamp_ns=workcell.sim.time_ns), request_id=request_id, camera=cmd.camera,
             not_before_ns=expect.not_before_ns, deadline_wall_ns=expect.deadline_wall_ns, options=cmd.options))
         agent.rt.log.info("pick %s: asked %s for a grasp (not before %d ns)", request_id, cmd.camera,
                           expect.not_before_ns)
@@ -123,17 +123,17 @@ class PickCycle:
 
     def _execute(self, grasp: Grasp, expect: Expectation, arrived: int, halted: "HaltToken", *, camera: str,
                  timings: dict[str, float], started: float) -> PickResult:
-        agent, cell = self.agent, self.agent.cell
+        agent, workcell = self.agent, self.agent.workcell
         rid = expect.request_id
         try:
-            point = vet(grasp, expect=expect, workspace=cell.workspace, arrived_wall_ns=arrived)
-            pick = cell.plan_pick(point, camera=camera)
+            point = vet(grasp, expect=expect, workspace=workcell.workspace, arrived_wall_ns=arrived)
+            pick = workcell.plan_pick(point, camera=camera)
         except GraspRefused as refusal:
             agent.rt.log.warning("pick %s refused: %s", rid, refusal)
             agent.publish_state("idle", force=True)
             return self._publish(rid, "refused", str(refusal), timings=timings)
         self.publish_trajectory(pick.plan, request_id=rid)
-        outcome = cell.run_pick(pick, stop=halted, on_tick=lambda _seg: agent.publish_state("picking"))
+        outcome = workcell.run_pick(pick, stop=halted, on_tick=lambda _seg: agent.publish_state("picking"))
         timings = {**timings, **outcome.timings_s, "total": time.perf_counter() - started}
         if not outcome.completed:
             agent.publish_state("stopped", force=True)
@@ -152,7 +152,7 @@ class PickCycle:
         known = self.recent.get(grasp.request_id)
         if known is not None:
             try:  # an answer to an earlier request: most likely late (its deadline)
-                vet(grasp, expect=known, workspace=self.agent.cell.workspace, arrived_wall_ns=arrived)
+                vet(grasp, expect=known, workspace=self.agent.workcell.workspace, arrived_wall_ns=arrived)
                 refusal = GraspRefused("request", "the arm is no longer waiting for this request")
             except GraspRefused as exc:
                 refusal = exc
@@ -168,7 +168,7 @@ class PickCycle:
     def publish_trajectory(self, plan, *, request_id: str) -> None:
         agent = self.agent
         self._traj_seq += 1
-        msg = plan.to_message(arm=agent.config.arm, request_id=request_id, stamp_ns=agent.cell.sim.time_ns,
+        msg = plan.to_message(arm=agent.config.arm, request_id=request_id, stamp_ns=agent.workcell.sim.time_ns,
                               seq=self._traj_seq)
         agent.rt.put(agent.keys.arm_trajectory(agent.config.arm), msg)
 
@@ -177,9 +177,9 @@ class PickCycle:
         agent = self.agent
         self._result_seq += 1
         result = PickResult(
-            header=Header.now(seq=self._result_seq, stamp_ns=agent.cell.sim.time_ns), arm=agent.config.arm,
+            header=Header.now(seq=self._result_seq, stamp_ns=agent.workcell.sim.time_ns), arm=agent.config.arm,
             request_id=request_id, status=status, success=success, reason=reason,
-            object_name=agent.cell.object_name, lift_height_m=float(lift),
+            object_name=agent.workcell.object_name, lift_height_m=float(lift),
             p_world=tuple(float(v) for v in p_world), timings_s=dict(timings or {}),
         )
         agent.rt.put(agent.keys.arm_result(agent.config.arm), result)

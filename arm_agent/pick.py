@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 from arm_agent.pick_plan import PickConfig, PickPlan
 from arm_agent.planner import Plan
-from arm_agent.sim import CellSim
+from arm_agent.sim import Simulation
 
 CONTROL_DT_S = 0.004  # servo target updates: 250 Hz, two 2-ms physics steps
 SETTLE_TIMEOUT_S = 1.0  # after a plan, wait at most this long for the joints to come to rest
@@ -40,12 +40,12 @@ class PickOutcome:
     timings_s: dict[str, float]
 
 
-def control_substeps(sim: CellSim, control_dt_s: float = CONTROL_DT_S) -> int:
+def control_substeps(sim: Simulation, control_dt_s: float = CONTROL_DT_S) -> int:
     """Physics steps in one control tick (at least one)."""
     return max(1, int(round(control_dt_s / sim.model.opt.timestep)))
 
 
-def execute(sim: CellSim, plan: Plan, *, stop: threading.Event | None = None,
+def execute(sim: Simulation, plan: Plan, *, stop: threading.Event | None = None,
             on_tick: Callable[[str], None] | None = None, watch_object: bool = False,
             control_dt_s: float = CONTROL_DT_S) -> Execution:
     """Run ``plan`` from the sim's current time; returns when done or stopped."""
@@ -75,7 +75,7 @@ def execute(sim: CellSim, plan: Plan, *, stop: threading.Event | None = None,
                      wall_s=time.perf_counter() - wall_start, heights=heights)
 
 
-def _settle(sim: CellSim, *, stop: threading.Event | None, on_tick: Callable[[str], None] | None,
+def _settle(sim: Simulation, *, stop: threading.Event | None, on_tick: Callable[[str], None] | None,
             substeps: int) -> None:
     deadline = sim.time_s + SETTLE_TIMEOUT_S
     while not sim.settled() and sim.time_s < deadline and not (stop is not None and stop.is_set()):
@@ -84,7 +84,7 @@ def _settle(sim: CellSim, *, stop: threading.Event | None, on_tick: Callable[[st
             on_tick("settle")
 
 
-def run_pick(sim: CellSim, pick: PickPlan, *, config: PickConfig | None = None,
+def run_pick(sim: Simulation, pick: PickPlan, *, config: PickConfig | None = None,
              stop: threading.Event | None = None, on_tick: Callable[[str], None] | None = None) -> PickOutcome:
     """Execute a planned pick and judge it by the object's height during ``hold``."""
     cfg = config or PickConfig()

@@ -1,6 +1,6 @@
 """Stepping the cell's MuJoCo world with the Franka's servos, paced to the wall clock.
 
-:class:`CellSim` owns the ``MjData`` the world is simulated in; only the sim
+:class:`Simulation` owns the ``MjData`` the world is simulated in; only the sim
 thread touches it. It reads the arm (joints, gripper width, TCP pose) and
 writes servo targets: ctrl of ``actuator1..7`` are joint angles (rad), ctrl of
 ``gripper`` the finger opening (m), as :mod:`arm_agent.franka` defines them.
@@ -25,7 +25,7 @@ from shared.errors import ConfigError
 _MAX_LAG_S = 0.1
 
 
-class CellSim:
+class Simulation:
     """One world's model and data, with the arm's actuators and joints looked up once."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None, *, realtime: float = 1.0,
@@ -74,7 +74,7 @@ class CellSim:
 
     def object_position(self) -> np.ndarray:
         if self.object_body < 0:
-            raise ConfigError("this sim follows no object: give CellSim the object's body (object_body=)")
+            raise ConfigError("this sim follows no object: give Simulation the object's body (object_body=)")
         return self.data.xpos[self.object_body].copy()
 
     def settled(self, *, tol_rad_s: float = 0.02) -> bool:

@@ -28,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from arm_agent.agent import ArmAgent, ArmConfig  # noqa: E402
-from arm_agent.cell import Cell, CellConfig  # noqa: E402
+from arm_agent.workcell import Workcell, WorkcellConfig  # noqa: E402
 from arm_agent.limits import FRANKA_HOME_Q  # noqa: E402
 from arm_agent.objects import object_names  # noqa: E402
 from arm_agent.safety import Expectation, vet  # noqa: E402
@@ -41,10 +41,10 @@ ARM_TARGET_HZ = 50.0
 EXPECT = Expectation(request_id="bench", not_before_ns=0)
 
 
-def ready(cell: Cell):
-    cell.run(cell.plan_observe())
-    ann = cell.world.annotations_world()[0]
-    return annotated_grasp(cell.world.model, cell.world.data, center_world=np.array(ann.center),
+def ready(workcell: Workcell):
+    workcell.run(workcell.plan_observe())
+    ann = workcell.world.annotations_world()[0]
+    return annotated_grasp(workcell.world.model, workcell.world.data, center_world=np.array(ann.center),
                            axis_world=np.array(ann.axis), request_id="bench")
 
 
@@ -52,11 +52,11 @@ def bench_planning(seeds: int) -> dict[str, np.ndarray]:
     totals, iks, ruckig = [], [], []
     for name in object_names():
         for seed in range(seeds):
-            cell = Cell(CellConfig(seed=seed, object_name=name, realtime=0))
-            grasp = ready(cell)
+            workcell = Workcell(WorkcellConfig(seed=seed, object_name=name, realtime=0))
+            grasp = ready(workcell)
             t0 = time.perf_counter()
-            point = vet(grasp, expect=EXPECT, workspace=cell.workspace, arrived_wall_ns=time.time_ns())
-            plan = cell.plan_pick(point)
+            point = vet(grasp, expect=EXPECT, workspace=workcell.workspace, arrived_wall_ns=time.time_ns())
+            plan = workcell.plan_pick(point)
             totals.append(time.perf_counter() - t0)
             iks.append(plan.ik_s)
             ruckig.append(plan.plan_s)
@@ -77,14 +77,14 @@ def run_picks(n: int, on_tick_factory) -> Run:
     ok = 0
     names = object_names()
     for i in range(n):
-        cell = Cell(CellConfig(seed=i, object_name=names[i % len(names)], realtime=0))
-        grasp = ready(cell)
-        point = vet(grasp, expect=EXPECT, workspace=cell.workspace, arrived_wall_ns=time.time_ns())
-        plan = cell.plan_pick(point)
-        t_sim, t_wall = cell.sim.time_s, time.perf_counter()
-        out = cell.run_pick(plan, on_tick=on_tick_factory(cell))
+        workcell = Workcell(WorkcellConfig(seed=i, object_name=names[i % len(names)], realtime=0))
+        grasp = ready(workcell)
+        point = vet(grasp, expect=EXPECT, workspace=workcell.workspace, arrived_wall_ns=time.time_ns())
+        plan = workcell.plan_pick(point)
+        t_sim, t_wall = workcell.sim.time_s, time.perf_counter()
+        out = workcell.run_pick(plan, on_tick=on_tick_factory(workcell))
         wall_s += time.perf_counter() - t_wall
-        sim_s += cell.sim.time_s - t_sim
+        sim_s += workcell.sim.time_s - t_sim
         ok += out.success
     return Run(sim_s=sim_s, wall_s=wall_s, lifted=f"{ok}/{n}")
 
@@ -126,14 +126,14 @@ def bench_realtime(picks: int, rounds: int) -> dict[str, Run]:
         counter = StreamCounter(sink)
         settings = ZenohSettings(mode="peer", connect=(endpoint,))
         with AgentRuntime(role="arm", ident="bench", settings=settings, handle_signals=False) as rt:
-            agent = ArmAgent(rt, ArmConfig(cell=CellConfig(realtime=0)))
+            agent = ArmAgent(rt, ArmConfig(workcell=WorkcellConfig(realtime=0)))
 
-            def factory(cell: Cell):
-                agent.cell = cell
+            def factory(workcell: Workcell):
+                agent.workcell = workcell
                 return lambda _segment: agent.publish_state("picking")
 
             for _ in range(rounds):
-                bare.append(run_picks(picks, lambda _cell: None))
+                bare.append(run_picks(picks, lambda _workcell: None))
                 counter.reset()
                 published.append(replace(run_picks(picks, factory), rates_hz=counter.rates_hz()))
             counter.reset()
@@ -154,12 +154,12 @@ def free_port() -> int:
 
 def bench_paced(on_tick_factory) -> Run:
     """A there-and-back move at --realtime 1, publishing state."""
-    cell = Cell(CellConfig(realtime=1.0))
-    start = cell.sim.q()
-    plan = cell.planner.builder(start, 0.08).move("out", np.array(FRANKA_HOME_Q)).move("back", start).build()
-    t_sim, t_wall = cell.sim.time_s, time.perf_counter()
-    cell.run(plan, on_tick=on_tick_factory(cell))
-    return Run(sim_s=cell.sim.time_s - t_sim, wall_s=time.perf_counter() - t_wall)
+    workcell = Workcell(WorkcellConfig(realtime=1.0))
+    start = workcell.sim.q()
+    plan = workcell.planner.builder(start, 0.08).move("out", np.array(FRANKA_HOME_Q)).move("back", start).build()
+    t_sim, t_wall = workcell.sim.time_s, time.perf_counter()
+    workcell.run(plan, on_tick=on_tick_factory(workcell))
+    return Run(sim_s=workcell.sim.time_s - t_sim, wall_s=time.perf_counter() - t_wall)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -60,11 +60,11 @@ def scenes() -> list[tuple[str, object, object]]:
     """(name, compiled model, qpos at a few states): the arm agent's cell when importable, and the fake world."""
     out = []
     try:
-        from arm_agent.cell import Cell, CellConfig
+        from arm_agent.workcell import Workcell, WorkcellConfig
 
-        cell = Cell(CellConfig(seed=0))
-        info = cell.sim_model("cell")
-        qpos = np.asarray(cell.sim_state("cell").qpos)
+        workcell = Workcell(WorkcellConfig(seed=0))
+        info = workcell.sim_model("cell")
+        qpos = np.asarray(workcell.sim_state("cell").qpos)
         out.append(("arm cell (Franka, table, object)", load_model(info.mjcf, assets=info.assets), [qpos] * 3))
     except Exception as exc:  # noqa: BLE001 - the bench still runs without the arm agent
         print(f"   (arm agent scene unavailable: {exc})")

@@ -63,7 +63,7 @@ class MiddleCell:
     def describe(self, image, *, prompt, hint=None) -> str:
         return "An object."
 
-    def pick_cell(self, view, *, prompt) -> CellAnswer:
+    def select_cell(self, view, *, prompt) -> CellAnswer:
         return CellAnswer(cell=(view.rows // 2) * view.cols + view.cols // 2, explanation="the middle")
 
     def close(self) -> None:
@@ -102,26 +102,26 @@ def cost(repeats: int) -> None:
                           round_name="initial", first_index=0, hint=None)[0]
     warm = GeometricOracle()
     for v in full:
-        warm.pick_cell(v, prompt="")
+        warm.select_cell(v, prompt="")
     grids = iter(range(10**9))
 
     def new_grid():  # the analysed frame, a view object never seen (the per-view cache is bypassed)
         warm._views.clear()
-        warm.pick_cell(full[next(grids) % len(full)], prompt="")
+        warm.select_cell(full[next(grids) % len(full)], prompt="")
 
     def new_crop():
         warm._views.clear()
-        warm.pick_cell(crop, prompt="")
+        warm.select_cell(crop, prompt="")
 
     print("1. geometric oracle cost, 640x480, median ms")
     print(f"   {'':38s} {'cached':>8s} {'no cache (baseline)':>20s}")
-    print(f"   {'analysis of a new frame, RGB':38s} {'':>8s} {median_ms(lambda: GeometricOracle().pick_cell(rgb_only, prompt=''), repeats):20.1f}")
-    print(f"   {'analysis of a new frame, RGB-D':38s} {'':>8s} {median_ms(lambda: GeometricOracle().pick_cell(full[1], prompt=''), repeats):20.1f}")
-    print(f"   {'GRP, same view again':38s} {median_ms(lambda: warm.pick_cell(full[2], prompt=''), repeats):8.2f} "
-          f"{median_ms(lambda: GeometricOracle().pick_cell(full[2], prompt=''), repeats):20.1f}")
+    print(f"   {'analysis of a new frame, RGB':38s} {'':>8s} {median_ms(lambda: GeometricOracle().select_cell(rgb_only, prompt=''), repeats):20.1f}")
+    print(f"   {'analysis of a new frame, RGB-D':38s} {'':>8s} {median_ms(lambda: GeometricOracle().select_cell(full[1], prompt=''), repeats):20.1f}")
+    print(f"   {'GRP, same view again':38s} {median_ms(lambda: warm.select_cell(full[2], prompt=''), repeats):8.2f} "
+          f"{median_ms(lambda: GeometricOracle().select_cell(full[2], prompt=''), repeats):20.1f}")
     print(f"   {'GRP, new grid on an analysed frame':38s} {median_ms(new_grid, repeats):8.2f}")
     print(f"   {'GRP, crop of an analysed frame':38s} {median_ms(new_crop, repeats):8.2f} "
-          f"{median_ms(lambda: GeometricOracle().pick_cell(crop, prompt=''), repeats):20.1f}")
+          f"{median_ms(lambda: GeometricOracle().select_cell(crop, prompt=''), repeats):20.1f}")
     print("   target: a GRP on an analysed frame costs a few ms")
 
 

@@ -44,7 +44,7 @@ def grasp_message(result: GraspResult, frame: RgbdFrame, *, request_id: str, seq
         depth_m=float(result.depth_m) if has_point else 0.0,
         p_camera=_triple(result.p_camera) if has_point else (0.0, 0.0, 0.0),
         p_world=p_world_from_camera(result.p_camera, frame.T_world_camera) if has_point else (0.0, 0.0, 0.0),
-        picks=result.wire_picks(), scene_context=result.scene_context, stopped_early=result.stopped_early,
+        picks=result.wire_selections(), scene_context=result.scene_context, stopped_early=result.stopped_early,
         queries=result.queries, skipped_picks=result.skipped_picks,
         timings_s={**{k: float(v) for k, v in result.timings_s.items()}, **timings_s},
         oracle=result.oracle, model=result.model,

@@ -170,7 +170,7 @@ class GraspRequest:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Pick:
+class CellSelection:
     """One GRP answer: which cell of which grid, mapped back to the original
     image as a polygon (pixel corners; a rectangle, rotated when the view was)."""
 
@@ -212,7 +212,7 @@ class Grasp:
     depth_m: float = 0.0  # refined depth; 0 = none
     p_camera: Vec3 = (0.0, 0.0, 0.0)  # OpenCV convention: x right, y down, z forward
     p_world: Vec3 = (0.0, 0.0, 0.0)
-    picks: list[Pick] = field(default_factory=list)
+    picks: list[CellSelection] = field(default_factory=list)
     scene_context: str = ""
     stopped_early: bool = False
     queries: int = 0

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from arm_agent.agent import ArmAgent, ArmConfig
-from arm_agent.cell import Cell, CellConfig
+from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.deproject import camera_to_world
 from arm_agent.limits import ArmLimits
 from arm_agent.pick_plan import PickConfig
@@ -87,15 +87,15 @@ class BusReasoner:
         self.states.close()
 
 
-def make_agent(settings, *, prepare=None, **cell_changes) -> tuple[AgentRuntime, ArmAgent]:
+def make_agent(settings, *, prepare=None, **workcell_changes) -> tuple[AgentRuntime, ArmAgent]:
     """An agent on its own session; ``prepare(cell)`` may alter the cell before the agent starts."""
-    timeout = cell_changes.pop("grasp_timeout_s", 5.0)
-    cell_config = CellConfig(object_name="cardboard box", seed=3, realtime=0, **cell_changes)
-    cell = Cell(cell_config)
+    timeout = workcell_changes.pop("grasp_timeout_s", 5.0)
+    workcell_config = WorkcellConfig(object_name="cardboard box", seed=3, realtime=0, **workcell_changes)
+    workcell = Workcell(workcell_config)
     if prepare is not None:
-        prepare(cell)
+        prepare(workcell)
     rt = AgentRuntime(role="arm", ident=ARM, settings=settings).__enter__()
-    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, cell=cell_config, grasp_timeout_s=timeout), cell=cell)
+    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, workcell=workcell_config, grasp_timeout_s=timeout), workcell=workcell)
     agent.start()
     return rt, agent
 
@@ -259,13 +259,13 @@ def test_unreachable_grasp_is_refused_by_ik(client_settings, client_session) -> 
     np.testing.assert_allclose(q_after, q_before, atol=1e-4)
 
 
-def _narrow_joint1(cell: Cell) -> None:
+def _narrow_joint1(workcell: Workcell) -> None:
     # IK keeps its solutions inside Franka's ranges, so only a planner with a
     # narrower range than IK's can be handed a plan that breaks one: joint 1
     # held to ±0.05 rad around the observe pose stands for any such plan.
-    lower, upper = list(cell.limits.q_lower), list(cell.limits.q_upper)
+    lower, upper = list(workcell.limits.q_lower), list(workcell.limits.q_upper)
     lower[0], upper[0] = -0.05, 0.05
-    cell.planner = Planner(ArmLimits(q_lower=tuple(lower), q_upper=tuple(upper), speed=cell.limits.speed))
+    workcell.planner = Planner(ArmLimits(q_lower=tuple(lower), q_upper=tuple(upper), speed=workcell.limits.speed))
 
 
 def test_plan_that_would_break_a_joint_limit_is_refused(client_settings, client_session) -> None:
@@ -414,11 +414,11 @@ def test_cli_runs_in_real_time_by_default_and_as_fast_as_possible_with_realtime_
     from arm_agent.cli import build_parser, config_from_args
 
     default = config_from_args(build_parser().parse_args([]))
-    assert default.cell.realtime == 1.0 and default.cell.robot_mjcf is None
+    assert default.workcell.realtime == 1.0 and default.workcell.robot_mjcf is None
     robot = write_mesh_panda(tmp_path)
     fast = config_from_args(build_parser().parse_args(
         ["--realtime", "0", "--speed", "0.3", "--object", "mug", "--robot-mjcf", str(robot)]))
-    assert (fast.cell.realtime, fast.cell.speed, fast.cell.object_name) == (0.0, 0.3, "mug")
-    assert fast.cell.robot_mjcf == str(robot)
+    assert (fast.workcell.realtime, fast.workcell.speed, fast.workcell.object_name) == (0.0, 0.3, "mug")
+    assert fast.workcell.robot_mjcf == str(robot)
     with pytest.raises(SystemExit):  # argparse names the missing file and what the model needs
         build_parser().parse_args(["--robot-mjcf", str(tmp_path / "none.xml")])

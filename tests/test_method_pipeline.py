@@ -76,7 +76,7 @@ def test_crop_round_sees_the_crop_bounded_by_the_first_cells():
 
     def answer(view, _prompt):
         seen.append(view)
-        return ScriptedOracle.aiming_at([(300.0, 200.0)]).pick_cell(view, prompt="")
+        return ScriptedOracle.aiming_at([(300.0, 200.0)]).select_cell(view, prompt="")
 
     result = predict_grasp(RGB, oracle=ScriptedOracle(answers=answer), config=SEQUENTIAL,
                            options=GraspOptions(orientation_refinement=False))
@@ -105,7 +105,7 @@ def test_crop_that_does_not_converge_goes_on_to_k_on_the_full_image():
     def answer(view, _prompt):
         if view.round == "crop":
             return int(view.index % 2) * (view.n_cells - 1)  # first or last cell of the crop
-        return ScriptedOracle.aiming_at([(320.0, 240.0)]).pick_cell(view, prompt="").cell
+        return ScriptedOracle.aiming_at([(320.0, 240.0)]).select_cell(view, prompt="").cell
 
     options = GraspOptions(iterations=8, orientation_refinement=False)
     result = predict_grasp(RGB, oracle=ScriptedOracle(answers=answer), options=options)
@@ -148,7 +148,7 @@ def test_skipped_picks_are_recorded_and_all_skipped_is_a_failure():
     assert result.ok and result.skipped_picks == 5
     assert [p.skipped for p in result.picks] == [True, True, True, False, True, True]
     assert result.picks[1].reason == "unparseable reply" and "outside" in result.picks[2].reason
-    assert result.wire_picks()[0].cell == -1 and result.wire_picks()[0].skipped
+    assert result.wire_selections()[0].cell == -1 and result.wire_selections()[0].skipped
     assert result.pixel == pytest.approx(tuple(polygon_centre(as_polygon(result.picks[3].polygon))))
     failed = predict_grasp(RGB, oracle=ScriptedOracle(answers=[None] * 12), depth=np.ones((480, 640), np.float32),
                            intrinsics=K)
@@ -191,7 +191,7 @@ def test_result_says_how_it_was_made():
     assert set(result.timings_s) >= {"scp", "grp", "aggregate", "refine", "total", "oracle_wait", "method"}
     assert result.timings_s["total"] >= result.timings_s["method"] >= 0.0
     assert -90.0 <= result.angle_deg < 90.0
-    wire = result.wire_picks()
+    wire = result.wire_selections()
     assert len(wire) == result.queries and wire[0].grid == result.picks[0].grid
 
 
@@ -220,7 +220,7 @@ def test_wire_picks_travel_in_a_grasp():
     result = predict_grasp(RGB, oracle=ScriptedOracle.aiming_at(along(20.0)))
     frame = FrameRef(camera="overhead", header=Header(seq=3), intrinsics=K, T_world_camera=Pose(), width=640,
                      height=480)
-    back = decode(encode(Grasp(header=Header.now(), frame=frame, picks=result.wire_picks())), Grasp)
+    back = decode(encode(Grasp(header=Header.now(), frame=frame, picks=result.wire_selections())), Grasp)
     assert [(p.round, p.grid, p.cell) for p in back.picks] == [(p.round, p.grid, p.cell) for p in result.picks]
     assert back.picks[4].polygon[2] == pytest.approx(result.picks[4].polygon[2])
 

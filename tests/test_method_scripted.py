@@ -25,9 +25,9 @@ def test_answers_follow_the_pick_index_not_the_call_order():
     oracle = ScriptedOracle(answers={0: 7, 5: None})
     assert isinstance(oracle, Oracle)
     late, early = views(first_index=5)[0], views()[0]
-    assert oracle.pick_cell(late, prompt="p").cell is None
-    assert oracle.pick_cell(early, prompt="p").cell == 7
-    missing = oracle.pick_cell(views(first_index=3)[0], prompt="p")
+    assert oracle.select_cell(late, prompt="p").cell is None
+    assert oracle.select_cell(early, prompt="p").cell == 7
+    missing = oracle.select_cell(views(first_index=3)[0], prompt="p")
     assert missing.cell is None and "no answer for pick 3" in missing.error
     assert [c.index for c in oracle.calls] == [5, 0, 3]
 
@@ -45,7 +45,7 @@ def test_script_files_and_their_errors(tmp_path):
     good.write_text(json.dumps({"scene_context": "a kettle", "picks": [3, {"cell": None, "reason": "unsure"}]}))
     oracle = ScriptedOracle.from_file(good)
     assert oracle.describe(RGB, prompt="scp") == "a kettle"
-    second = oracle.pick_cell(views(first_index=1)[0], prompt="p")
+    second = oracle.select_cell(views(first_index=1)[0], prompt="p")
     assert second.cell is None and second.error == "unsure"
     for content, match in [({"picks": [{"cel": 1}]}, "'cell'"), ({"picks": [{"cell": "4"}]}, "integer"),
                            ({"picks": [{"index": "x", "cell": 1}]}, "'index'"), ("text", "expected")]:

@@ -54,7 +54,7 @@ def cell_of(u: float, v: float, grid: GridView, size=(W, H)) -> int:
 @pytest.mark.parametrize("cols,rows", [(3, 3), (4, 7), (6, 5), (9, 9)])
 def test_point_pick_is_the_cell_of_the_primary_annotation(cols, rows):
     grid = view(cols, rows)
-    answer = AnnotationOracle(POINT).pick_cell(grid, prompt="")
+    answer = AnnotationOracle(POINT).select_cell(grid, prompt="")
     assert answer.cell == cell_of(401.3, 122.8, grid)
     assert "handle" in answer.explanation and "lies in this cell" in answer.explanation
 
@@ -65,13 +65,13 @@ def test_pick_in_a_turned_crop():
     linear = scale * np.array([[c, s], [-s, c]])
     affine = np.hstack([linear, (np.array([239.5, 239.5]) - linear @ np.array([380.0, 140.0]))[:, None]])
     grid = view(5, 5, affine=affine, size=(480, 480))
-    assert AnnotationOracle(POINT).pick_cell(grid, prompt="").cell == cell_of(401.3, 122.8, grid, size=(480, 480))
+    assert AnnotationOracle(POINT).select_cell(grid, prompt="").cell == cell_of(401.3, 122.8, grid, size=(480, 480))
 
 
 def test_centre_outside_the_view_gives_the_nearest_cell():
     affine = np.array([[2.0, 0.0, -100.0], [0.0, 2.0, -500.0]])  # a crop of the lower left, below the handle
     for config in (POINT, AnnotationConfig()):  # neither the centre nor the part it lies on is in view
-        answer = AnnotationOracle(config).pick_cell(view(4, 4, affine=affine, size=(640, 480)), prompt="")
+        answer = AnnotationOracle(config).select_cell(view(4, 4, affine=affine, size=(640, 480)), prompt="")
         assert answer.cell == 3  # top right: the cell nearest to (401, 123)
         assert "outside this view" in answer.explanation
 
@@ -79,9 +79,9 @@ def test_centre_outside_the_view_gives_the_nearest_cell():
 def test_index_picks_another_annotation_and_is_checked():
     grid = view(6, 6)
     point = AnnotationConfig(index=1, part_length_rel=0.0)
-    assert AnnotationOracle(point).pick_cell(grid, prompt="").cell == cell_of(150.0, 390.0, grid)
+    assert AnnotationOracle(point).select_cell(grid, prompt="").cell == cell_of(150.0, 390.0, grid)
     with pytest.raises(OracleError, match="2 visible annotation"):
-        AnnotationOracle(AnnotationConfig(index=2)).pick_cell(grid, prompt="")
+        AnnotationOracle(AnnotationConfig(index=2)).select_cell(grid, prompt="")
     with pytest.raises(ConfigError, match="index"):
         AnnotationConfig(index=-1)
 
@@ -89,7 +89,7 @@ def test_index_picks_another_annotation_and_is_checked():
 def test_without_hint_it_refuses_and_says_why():
     oracle = AnnotationOracle()
     with pytest.raises(OracleError, match="only works in simulation"):
-        oracle.pick_cell(view(3, 3, hint=None), prompt="")
+        oracle.select_cell(view(3, 3, hint=None), prompt="")
     with pytest.raises(OracleError, match="only works in simulation"):
         oracle.describe(np.zeros((4, 4, 3), np.uint8), prompt="")
 
@@ -105,7 +105,7 @@ def test_noise_is_seeded_per_view_and_scaled():
 
     def answers(**cfg) -> list[int]:
         oracle = AnnotationOracle(AnnotationConfig(part_length_rel=0.0, **cfg))
-        return [oracle.pick_cell(g, prompt="").cell for g in grids]
+        return [oracle.select_cell(g, prompt="").cell for g in grids]
 
     assert answers(noise_px=0.0) == exact
     noisy = answers(noise_px=60.0, seed=1)
@@ -119,11 +119,11 @@ def test_noise_is_seeded_per_view_and_scaled():
 def test_noisy_answers_do_not_depend_on_the_order_of_asking():
     grids = [view(c, r) for c in range(3, 10) for r in (3, 8)]
     oracle = AnnotationOracle(AnnotationConfig(noise_px=40.0, seed=7))
-    sequential = [oracle.pick_cell(g, prompt="").cell for g in reversed(grids)][::-1]
+    sequential = [oracle.select_cell(g, prompt="").cell for g in reversed(grids)][::-1]
     concurrent = [None] * len(grids)
 
     def ask(i: int) -> None:
-        concurrent[i] = oracle.pick_cell(grids[i], prompt="").cell
+        concurrent[i] = oracle.select_cell(grids[i], prompt="").cell
 
     threads = [threading.Thread(target=ask, args=(i,)) for i in range(len(grids))]
     for t in threads:
@@ -173,7 +173,7 @@ def test_projected_simulation_annotation_picks_the_rendered_marker():
     rows, cols = np.nonzero(seg == model.geom("marker").id)
     for c, r in [(3, 3), (7, 5), (9, 9)]:
         grid = view(c, r, hint=hint)
-        assert oracle.pick_cell(grid, prompt="").cell == cell_of(cols.mean(), rows.mean(), grid)
+        assert oracle.select_cell(grid, prompt="").cell == cell_of(cols.mean(), rows.mean(), grid)
 
 
 def test_default_picks_show_the_part_and_spread_along_its_axis():
@@ -182,7 +182,7 @@ def test_default_picks_show_the_part_and_spread_along_its_axis():
     part = PartAxis(centre=(401.3, 122.8), direction=(np.cos(0.3), np.sin(0.3)), length=0.5 * 180.0)
     centres = []
     for g in grids:
-        answer = oracle.pick_cell(g, prompt="")
+        answer = oracle.select_cell(g, prompt="")
         shares = part_shares(g.cells_px, part)
         assert shares[answer.cell] >= MIN_SHARE * shares.max() > 0  # a cell that shows the part
         assert "of the annotated grasp part (handle)" in answer.explanation
@@ -194,7 +194,7 @@ def test_default_picks_show_the_part_and_spread_along_its_axis():
     assert eigval[1] > 6 * eigval[0]  # spread along the axis, not across it
     assert np.hypot(*(centres.mean(axis=0) - (401.3, 122.8))) < 25  # still centred on the annotation
     point = AnnotationOracle(POINT)
-    assert len({point.pick_cell(g, prompt="").cell for g in grids[:3]}) == 1  # point picks: one spot
+    assert len({point.select_cell(g, prompt="").cell for g in grids[:3]}) == 1  # point picks: one spot
     with pytest.raises(ConfigError, match="part_length_rel"):
         AnnotationConfig(part_length_rel=3.0)
 

@@ -34,7 +34,7 @@ IDENTITY = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 @dataclass
-class Scene:
+class Picture:
     rgb: np.ndarray
     depth: np.ndarray | None
     object_mask: np.ndarray
@@ -88,7 +88,7 @@ def _shapes(kind: str, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def draw(kind: str, *, bg: str = "uniform", colour=(200, 40, 40), noise: float = 0.0, depth: bool = False,
-         angle: float = 25.0, centre=(320, 240), seed: int = 0) -> Scene:
+         angle: float = 25.0, centre=(320, 240), seed: int = 0) -> Picture:
     """A synthetic scene: ``kind`` turned by ``angle`` degrees about ``centre`` on ``bg``."""
     rng = np.random.default_rng(seed)
     body, handle = _shapes(kind, np.asarray(centre, float))
@@ -107,7 +107,7 @@ def draw(kind: str, *, bg: str = "uniform", colour=(200, 40, 40), noise: float =
         d = d + rng.normal(0, 0.002 if noise else 0.0, (H, W))
         d[rng.random((H, W)) < 0.02] = 0.0
         d = d.astype(np.float32)
-    return Scene(rgb=rgb, depth=d, object_mask=(body | handle) > 0, handle_mask=handle > 0)
+    return Picture(rgb=rgb, depth=d, object_mask=(body | handle) > 0, handle_mask=handle > 0)
 
 
 def grid_view(rgb, depth, cols, rows, *, affine=IDENTITY, size=(W, H), round="initial", hint=None,
@@ -163,11 +163,11 @@ def test_pick_falls_on_the_handle(kind, bg, colour, with_depth):
     assert "handle" in oracle.describe(scene.rgb, prompt="")
     for index, (cols, rows) in enumerate(GRIDS):
         view = grid_view(scene.rgb, scene.depth, cols, rows, index=index)
-        answer = oracle.pick_cell(view, prompt="")
+        answer = oracle.select_cell(view, prompt="")
         assert 0 <= answer.cell < view.n_cells and "handle" in answer.explanation
         assert_on(view, answer.cell, scene.handle_mask, part="handle")
         # The former choice, still on offer: the cell with the most of the handle every time.
-        assert_on(view, best.pick_cell(view, prompt="").cell, scene.handle_mask, part="handle", least=0.5)
+        assert_on(view, best.select_cell(view, prompt="").cell, scene.handle_mask, part="handle", least=0.5)
 
 
 @pytest.mark.parametrize("bg", ["uniform", "textured"])
@@ -178,7 +178,7 @@ def test_depth_finds_a_handle_over_the_top_before_a_spout(bg):
     oracle = GeometricOracle()
     for cols, rows in GRIDS:
         view = grid_view(scene.rgb, scene.depth, cols, rows)
-        answer = oracle.pick_cell(view, prompt="")
+        answer = oracle.select_cell(view, prompt="")
         assert "over the top" in answer.explanation
         assert_on(view, answer.cell, scene.handle_mask, part="handle over the top")
 
@@ -188,7 +188,7 @@ def test_raised_end_of_a_pan_handle_is_not_over_the_top():
     rising = np.where(scene.handle_mask, np.linspace(0.0, 0.06, W)[None, ::-1], 0.0).astype(np.float32)
     depth = scene.depth - rising  # the handle climbs to 12 cm, above the 9 cm pan, at its far end
     view = grid_view(scene.rgb, depth, 5, 4)
-    answer = GeometricOracle().pick_cell(view, prompt="")
+    answer = GeometricOracle().select_cell(view, prompt="")
     assert "reaching out" in GeometricOracle().describe(scene.rgb, prompt="") and "over the top" not in answer.explanation
     assert_on(view, answer.cell, scene.handle_mask, part="handle")
 
@@ -203,7 +203,7 @@ def test_pick_falls_on_the_handle_everywhere(kind, bg, with_depth, angle, centre
     oracle = GeometricOracle()
     for cols, rows in GRIDS:
         view = grid_view(scene.rgb, scene.depth, cols, rows)
-        assert_on(view, oracle.pick_cell(view, prompt="").cell, scene.handle_mask, part="handle")
+        assert_on(view, oracle.select_cell(view, prompt="").cell, scene.handle_mask, part="handle")
 
 
 @pytest.mark.parametrize("kind,bg,with_depth", [("box", "textured", False), ("box", "gradient", True),
@@ -215,7 +215,7 @@ def test_pick_without_handle_falls_on_the_middle_of_the_object(kind, bg, with_de
     ys, xs = np.nonzero(scene.object_mask)
     for cols, rows in GRIDS:
         view = grid_view(scene.rgb, scene.depth, cols, rows)
-        cell = oracle.pick_cell(view, prompt="").cell
+        cell = oracle.select_cell(view, prompt="").cell
         assert_on(view, cell, scene.object_mask, part="object")
         centre = view.cells_px[cell].mean(axis=0)
         cell_diagonal = np.hypot(W / cols, H / rows)
@@ -232,7 +232,7 @@ def test_crops_and_turned_views_read_the_whole_frame():
     for side, angle in [(150, 0.0), (220, 0.5), (700, -0.52)]:
         affine, size = turned_crop(xs.mean(), ys.mean(), side, angle=angle)
         view = grid_view(scene.rgb, None, 5, 5, affine=affine, size=size, round="crop")
-        assert_on(view, oracle.pick_cell(view, prompt="").cell, scene.handle_mask, part="handle")
+        assert_on(view, oracle.select_cell(view, prompt="").cell, scene.handle_mask, part="handle")
 
 
 MUG_GEOMS = """
@@ -254,7 +254,7 @@ def test_mujoco_render_with_shadows(geoms, handle_geoms):
         assert "handle-like part reaching out" in oracle.describe(rgb, prompt="")
         for cols, rows in GRIDS:
             view = grid_view(rgb, d, cols, rows)
-            answer = oracle.pick_cell(view, prompt="")
+            answer = oracle.select_cell(view, prompt="")
             assert "over the top" not in answer.explanation  # a hammer's head is no bar over a body
             assert_on(view, answer.cell, handle, part="handle")
 
@@ -331,16 +331,16 @@ def test_empty_scene_gives_the_middle_cell():
     plain = draw("box", bg="uniform", colour=(200, 195, 185), noise=3)  # the box has the table's colour
     oracle = GeometricOracle()
     assert oracle.describe(plain.rgb, prompt="").startswith("No distinct object")
-    answer = oracle.pick_cell(grid_view(plain.rgb, None, 3, 3), prompt="")
+    answer = oracle.select_cell(grid_view(plain.rgb, None, 3, 3), prompt="")
     assert answer.cell == 4 and "No object" in answer.explanation
 
 
 def test_answers_are_deterministic_and_the_hint_is_ignored():
     scene = draw("pan", bg="gradient", noise=10, depth=True)
-    first = [GeometricOracle().pick_cell(grid_view(scene.rgb, scene.depth, c, r), prompt="") for c, r in GRIDS]
+    first = [GeometricOracle().select_cell(grid_view(scene.rgb, scene.depth, c, r), prompt="") for c, r in GRIDS]
     hint = SceneHint(annotations=[PixelAnnotation(u=5.0, v=5.0, angle_rad=0.0)], object_name="decoy")
     oracle = GeometricOracle()
-    again = [oracle.pick_cell(grid_view(scene.rgb, scene.depth, c, r, hint=hint), prompt="") for c, r in GRIDS]
+    again = [oracle.select_cell(grid_view(scene.rgb, scene.depth, c, r, hint=hint), prompt="") for c, r in GRIDS]
     assert [(a.cell, a.explanation) for a in first] == [(a.cell, a.explanation) for a in again]
 
 
@@ -350,13 +350,13 @@ def test_concurrent_picks_analyse_once_and_agree(monkeypatch):
     monkeypatch.setattr(geometric, "analyse", lambda *a, **k: calls.append(1) or real(*a, **k))
     scene = draw("mug-top", bg="textured", noise=8, depth=True)
     views = [grid_view(scene.rgb, scene.depth, c, r) for c in range(3, 10) for r in (3, 6)]
-    sequential = [GeometricOracle().pick_cell(v, prompt="").cell for v in views]
+    sequential = [GeometricOracle().select_cell(v, prompt="").cell for v in views]
     calls.clear()
     oracle, answers, start = GeometricOracle(), [None] * len(views), threading.Barrier(len(views))
 
     def ask(i: int) -> None:
         start.wait(timeout=10)
-        answers[i] = oracle.pick_cell(views[i], prompt="").cell
+        answers[i] = oracle.select_cell(views[i], prompt="").cell
 
     threads = [threading.Thread(target=ask, args=(i,)) for i in range(len(views))]
     for t in threads:
@@ -385,7 +385,7 @@ def test_images_of_any_size_and_a_clear_error_for_others():
     tiny = cv2.resize(mug.rgb, (48, 36), interpolation=cv2.INTER_AREA)
     big = cv2.resize(mug.rgb, (2560, 1920), interpolation=cv2.INTER_LINEAR)
     assert "handle" in GeometricOracle().describe(big, prompt="")
-    assert 0 <= GeometricOracle().pick_cell(grid_view(tiny, None, 3, 3, size=(48, 36)), prompt="").cell < 9
+    assert 0 <= GeometricOracle().select_cell(grid_view(tiny, None, 3, 3, size=(48, 36)), prompt="").cell < 9
     with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
         GeometricOracle().describe(mug.rgb[..., 0], prompt="")
 
@@ -413,7 +413,7 @@ def test_an_object_running_off_the_frame_is_still_found(bg):
     assert "handle" in oracle.describe(scene.rgb, prompt="")
     for cols, rows in GRIDS:
         view = grid_view(scene.rgb, None, cols, rows)
-        assert_on(view, oracle.pick_cell(view, prompt="").cell, scene.handle_mask, part="handle")
+        assert_on(view, oracle.select_cell(view, prompt="").cell, scene.handle_mask, part="handle")
 
 
 def test_a_crop_held_in_the_corner_is_read_from_its_frame(monkeypatch):
@@ -428,7 +428,7 @@ def test_a_crop_held_in_the_corner_is_read_from_its_frame(monkeypatch):
     scale = 480 / 260
     corner = np.array([[scale, 0.0, (scale - 1) / 2], [0.0, scale, (scale - 1) / 2]])
     view = grid_view(scene.rgb, None, 5, 5, affine=corner, size=(480, 480), round="crop")
-    assert_on(view, oracle.pick_cell(view, prompt="").cell, scene.handle_mask, part="handle")
+    assert_on(view, oracle.select_cell(view, prompt="").cell, scene.handle_mask, part="handle")
     assert len(calls) == 1
 
 
@@ -443,5 +443,5 @@ def test_a_new_frame_of_a_moved_object_is_analysed_anew(monkeypatch):
         scene = draw("mug-top", bg="uniform", noise=4, depth=True, centre=centre, angle=10)
         for cols, rows in GRIDS:
             view = grid_view(scene.rgb, scene.depth, cols, rows)
-            assert_on(view, oracle.pick_cell(view, prompt="").cell, scene.handle_mask, part="handle")
+            assert_on(view, oracle.select_cell(view, prompt="").cell, scene.handle_mask, part="handle")
     assert len(calls) == 2

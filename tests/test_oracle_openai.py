@@ -56,7 +56,7 @@ def test_request_shape_image_first_as_data_url(server, monkeypatch):
     monkeypatch.setenv("LAB_LMM_KEY", "sk-test-123")
     view = make_view()
     with oracle_for(server, api_key_env="LAB_LMM_KEY", max_tokens=77, image_format="png") as oracle:
-        answer = oracle.pick_cell(view, prompt=PROMPT)
+        answer = oracle.select_cell(view, prompt=PROMPT)
     assert answer.cell == 1 * 4 + 2  # the responder's target (0.5, 0.5) of a 4x3 grid
     (request,) = server.requests
     assert request.path == "/v1/chat/completions"
@@ -76,7 +76,7 @@ def test_request_shape_image_first_as_data_url(server, monkeypatch):
 
 def test_jpeg_and_downscale(server):
     with oracle_for(server, max_image_side_px=320) as oracle:  # JPEG is the default
-        oracle.pick_cell(make_view(), prompt=PROMPT)
+        oracle.select_cell(make_view(), prompt=PROMPT)
     mime, data = server.requests[0].images[0]
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     assert mime == "image/jpeg" and image.shape[:2] == (240, 320)
@@ -110,7 +110,7 @@ MESSY = [
 def test_messy_replies_over_http(server, reply, cell, explanation):
     server.script(reply)
     with oracle_for(server) as oracle:
-        answer = oracle.pick_cell(make_view(), prompt=PROMPT)
+        answer = oracle.select_cell(make_view(), prompt=PROMPT)
     assert (answer.cell, answer.error, answer.attempts) == (cell, "", 1)
     assert answer.explanation.startswith(explanation)
     assert answer.raw_reply == reply and answer.wait_s > 0
@@ -130,7 +130,7 @@ def test_unusable_replies(reply, why):
 def test_unusable_reply_is_asked_again_with_a_note(server):
     server.script("I am not sure.", "GRID_CELL: 2\nEXPLANATION: ok")
     with oracle_for(server) as oracle:
-        answer = oracle.pick_cell(make_view(), prompt=PROMPT)
+        answer = oracle.select_cell(make_view(), prompt=PROMPT)
     assert (answer.cell, answer.attempts) == (2, 2)
     second = server.requests[1].prompt
     assert second.startswith(PROMPT) and "could not be used" in second and "0 to 11" in second
@@ -139,7 +139,7 @@ def test_unusable_reply_is_asked_again_with_a_note(server):
 def test_bounded_reasking_then_skipped_with_reason(server):
     server.script("no idea", "GRID_CELL: 99", "still no idea", "GRID_CELL: 1")
     with oracle_for(server, reply_retries=2) as oracle:
-        answer = oracle.pick_cell(make_view(), prompt=PROMPT)
+        answer = oracle.select_cell(make_view(), prompt=PROMPT)
     assert answer.cell is None and answer.attempts == 3
     assert "no valid cell in 3 replies" in answer.error and "no GRID_CELL" in answer.error
     assert server.stats.requests == 3
@@ -152,7 +152,7 @@ def test_429_retry_after_is_honoured(server):
     server.script(Fault(status=429, retry_after="1", message="rate limited"))
     with oracle_for(server) as oracle:  # its own backoff would wait only ~0.02 s
         start = time.monotonic()
-        answer = oracle.pick_cell(make_view(), prompt=PROMPT)
+        answer = oracle.select_cell(make_view(), prompt=PROMPT)
         elapsed = time.monotonic() - start
     assert answer.cell == 6 and answer.attempts == 2
     assert elapsed >= 1.0 and answer.wait_s >= 1.0
@@ -169,14 +169,14 @@ def test_retry_after_forms():
 def test_500_retried_then_success(server):
     server.script(Fault(status=500), Fault(status=503, error_style="ollama"))
     with oracle_for(server, max_retries=2) as oracle:
-        answer = oracle.pick_cell(make_view(), prompt=PROMPT)
+        answer = oracle.select_cell(make_view(), prompt=PROMPT)
     assert answer.cell == 6 and answer.attempts == 3 and server.stats.requests == 3
 
 
 def test_persistent_500_skips_the_pick_with_reason(server):
     server.script(*[Fault(status=500, message="CUDA out of memory")] * 5)
     with oracle_for(server, max_retries=2) as oracle:
-        answer = oracle.pick_cell(make_view(), prompt=PROMPT)
+        answer = oracle.select_cell(make_view(), prompt=PROMPT)
     assert answer.cell is None and answer.attempts == 3
     assert "HTTP 500" in answer.error and "CUDA out of memory" in answer.error
     assert server.stats.requests == 3
@@ -186,7 +186,7 @@ def test_persistent_500_skips_the_pick_with_reason(server):
 def test_400_is_not_retried_and_says_why(server, style):
     server.script(Fault(status=400, error_style=style, message="The model `llava` does not exist."))
     with oracle_for(server, max_retries=3) as oracle, pytest.raises(ServerRejected) as info:
-        oracle.pick_cell(make_view(), prompt=PROMPT)
+        oracle.select_cell(make_view(), prompt=PROMPT)
     assert server.stats.requests == 1
     assert info.value.status == 400 and "The model `llava` does not exist." in str(info.value)
     assert isinstance(info.value, OracleError)
@@ -195,7 +195,7 @@ def test_400_is_not_retried_and_says_why(server, style):
 def test_404_hints_at_the_base_url(server):
     with OpenAIOracle(OpenAIConfig(base_url=server.root_url, model="fake-vision")) as oracle:  # no /v1
         with pytest.raises(ServerRejected, match="ends in /v1"):
-            oracle.pick_cell(make_view(), prompt=PROMPT)
+            oracle.select_cell(make_view(), prompt=PROMPT)
 
 
 def test_hang_hits_the_read_timeout(server):
@@ -203,7 +203,7 @@ def test_hang_hits_the_read_timeout(server):
     with oracle_for(server, read_timeout_s=0.3, max_retries=1) as oracle:
         start = time.monotonic()
         with pytest.raises(OracleUnavailable, match=re.escape(server.base_url)):
-            oracle.pick_cell(make_view(), prompt=PROMPT)
+            oracle.select_cell(make_view(), prompt=PROMPT)
         elapsed = time.monotonic() - start
     assert 0.6 <= elapsed < 5.0 and server.stats.requests == 2
 
@@ -224,7 +224,7 @@ def test_close_cuts_a_long_retry_wait(server):
 
     def pick() -> None:
         try:
-            oracle.pick_cell(make_view(), prompt=PROMPT)
+            oracle.select_cell(make_view(), prompt=PROMPT)
         except OracleError as exc:
             outcome.append(exc)
 
@@ -240,7 +240,7 @@ def test_close_cuts_a_long_retry_wait(server):
 def test_concurrent_picks_share_one_oracle():
     with FakeLmmServer(delay_s=0.5) as srv, oracle_for(srv) as oracle:
         answers: list = [None] * 4
-        threads = [threading.Thread(target=lambda i=i: answers.__setitem__(i, oracle.pick_cell(
+        threads = [threading.Thread(target=lambda i=i: answers.__setitem__(i, oracle.select_cell(
             make_view(cols=3 + i, rows=3), prompt=f"grid of {3 + i} columns and 3 rows, GRID_CELL"))) for i in range(4)]
         for t in threads:
             t.start()
@@ -256,7 +256,7 @@ def test_concurrent_picks_share_one_oracle():
 def test_json_schema_constraint(server):
     server.script('{"explanation": "handle", "grid_cell": 10}')
     with oracle_for(server, constrain="json_schema") as oracle:
-        answer = oracle.pick_cell(make_view(), prompt=PROMPT)
+        answer = oracle.select_cell(make_view(), prompt=PROMPT)
     assert answer.cell == 10
     fmt = server.requests[0].body["response_format"]
     assert fmt["type"] == "json_schema"
@@ -267,7 +267,7 @@ def test_json_schema_constraint(server):
                                             ("structured_outputs", "structured_outputs")])
 def test_vllm_constraints_are_sent(server, constrain, key):
     with oracle_for(server, constrain=constrain) as oracle:
-        oracle.pick_cell(make_view(), prompt=PROMPT)
+        oracle.select_cell(make_view(), prompt=PROMPT)
         oracle.describe(make_view().image, prompt="Describe.")
     grp, scp = server.requests[0].body, server.requests[1].body
     assert key in grp and key not in scp  # the SCP is free text
@@ -289,7 +289,7 @@ def test_ollama_native_request_and_reply(server):
     config = OllamaConfig(base_url=server.root_url, model="llama3.2-vision", num_ctx=4096, constrain="json_schema")
     server.script('{"explanation": "grip", "grid_cell": 4}')
     with OllamaOracle(config) as oracle:
-        answer = oracle.pick_cell(make_view(), prompt=PROMPT)
+        answer = oracle.select_cell(make_view(), prompt=PROMPT)
     assert answer.cell == 4 and answer.explanation == "grip"
     request = server.requests[0]
     assert request.path == "/api/chat" and request.images[0][0] == "image/jpeg"
@@ -303,7 +303,7 @@ def test_ollama_missing_model_hint(server):
     server.script(Fault(status=404, error_style="ollama", message="model 'llava' not found"))
     with OllamaOracle(OllamaConfig(base_url=server.root_url, model="llava")) as oracle:
         with pytest.raises(ServerRejected, match="ollama pull"):
-            oracle.pick_cell(make_view(), prompt=PROMPT)
+            oracle.select_cell(make_view(), prompt=PROMPT)
 
 
 # --------------------------------------------------------------------------- config and CLI
@@ -338,7 +338,7 @@ def test_fake_server_command_line():
         line = proc.stdout.readline()
         base_url = re.search(r"(http://\S+/v1)", line).group(1)
         with OpenAIOracle(OpenAIConfig(base_url=base_url, model="fake-vision")) as oracle:
-            assert oracle.pick_cell(make_view(), prompt=PROMPT).cell == 3  # top-right cell of 4x3
+            assert oracle.select_cell(make_view(), prompt=PROMPT).cell == 3  # top-right cell of 4x3
     finally:
         proc.terminate()
         assert proc.wait(10) == 0

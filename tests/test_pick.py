@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from arm_agent.cell import Cell, CellConfig
+from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.deproject import DeprojectionError, camera_to_world, deproject
 from arm_agent.ik import wrap_angle
 from arm_agent.objects import object_names
@@ -25,62 +25,62 @@ from tests.helpers.mesh_panda import write_mesh_panda
 EXPECT = Expectation(request_id="t", not_before_ns=0)
 
 
-def ready_cell(name: str, seed: int) -> Cell:
-    cell = Cell(CellConfig(seed=seed, object_name=name, realtime=0))
-    assert cell.at_observe() or cell.run(cell.plan_observe()).completed
-    return cell
+def ready_workcell(name: str, seed: int) -> Workcell:
+    workcell = Workcell(WorkcellConfig(seed=seed, object_name=name, realtime=0))
+    assert workcell.at_observe() or workcell.run(workcell.plan_observe()).completed
+    return workcell
 
 
-def truth_grasp(cell: Cell, *, offset_world: np.ndarray | None = None):
-    ann = cell.world.annotations_world()[0]
-    return annotated_grasp(cell.world.model, cell.world.data, center_world=np.array(ann.center),
+def truth_grasp(workcell: Workcell, *, offset_world: np.ndarray | None = None):
+    ann = workcell.world.annotations_world()[0]
+    return annotated_grasp(workcell.world.model, workcell.world.data, center_world=np.array(ann.center),
                            axis_world=np.array(ann.axis), request_id="t", offset_world=offset_world)
 
 
-def pick(cell: Cell, grasp):
-    point = vet(grasp, expect=EXPECT, workspace=cell.workspace, arrived_wall_ns=time.time_ns())
-    return cell.run_pick(cell.plan_pick(point))
+def pick(workcell: Workcell, grasp):
+    point = vet(grasp, expect=EXPECT, workspace=workcell.workspace, arrived_wall_ns=time.time_ns())
+    return workcell.run_pick(workcell.plan_pick(point))
 
 
-def off_object_offset(cell: Cell) -> np.ndarray:
+def off_object_offset(workcell: Workcell) -> np.ndarray:
     """From the annotation to a table spot 5 cm clear of the object, across the grasp axis."""
-    ann = cell.world.annotations_world()[0]
+    ann = workcell.world.annotations_world()[0]
     c, a = np.array(ann.center), np.array(ann.axis)
     across = np.array([-a[1], a[0], 0.0])
     for d in (across, -across, a[:2].tolist() + [0.0], [-a[0], -a[1], 0.0]):
-        p = off_object_point(cell.world.model, cell.world.data, body=OBJECT_BODY, center_world=c, direction_world=d)
+        p = off_object_point(workcell.world.model, workcell.world.data, body=OBJECT_BODY, center_world=c, direction_world=d)
         p[2] = TABLE_TOP_Z + 0.001
-        if not cell.workspace.violation(p):
+        if not workcell.workspace.violation(p):
             return p - c
     raise AssertionError("no free table spot beside the object inside the workspace")
 
 
 @pytest.mark.parametrize("name", object_names())
 def test_pick_at_the_annotated_grasp_succeeds(name: str) -> None:
-    cell = ready_cell(name, seed=0)
-    grasp = truth_grasp(cell)
-    planned = cell.plan_pick(vet(grasp, expect=EXPECT, workspace=cell.workspace, arrived_wall_ns=time.time_ns()))
+    workcell = ready_workcell(name, seed=0)
+    grasp = truth_grasp(workcell)
+    planned = workcell.plan_pick(vet(grasp, expect=EXPECT, workspace=workcell.workspace, arrived_wall_ns=time.time_ns()))
     _, q, _ = planned.plan.sampled(rate_hz=250.0)
-    assert np.all(q >= cell.limits.lower) and np.all(q <= cell.limits.upper)  # every sample within Franka's ranges
-    outcome = pick(cell, grasp)
+    assert np.all(q >= workcell.limits.lower) and np.all(q <= workcell.limits.upper)  # every sample within Franka's ranges
+    outcome = pick(workcell, grasp)
     assert outcome.success, f"{name}: {outcome.reason}"
     assert outcome.lift_height_m >= 0.08
-    assert cell.at_observe()  # released and back at the observe pose
+    assert workcell.at_observe()  # released and back at the observe pose
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
 @pytest.mark.parametrize("name", object_names())
 def test_pick_at_the_annotated_grasp_succeeds_on_more_seeds(name: str, seed: int) -> None:
-    cell = ready_cell(name, seed=seed)
-    outcome = pick(cell, truth_grasp(cell))
+    workcell = ready_workcell(name, seed=seed)
+    outcome = pick(workcell, truth_grasp(workcell))
     assert outcome.success, f"{name} seed {seed}: {outcome.reason}"
 
 
 @pytest.mark.parametrize("name", object_names())
 def test_pick_beside_the_object_fails_and_says_so(name: str) -> None:
-    cell = ready_cell(name, seed=0)
-    outcome = pick(cell, truth_grasp(cell, offset_world=off_object_offset(cell)))
+    workcell = ready_workcell(name, seed=0)
+    outcome = pick(workcell, truth_grasp(workcell, offset_world=off_object_offset(workcell)))
     assert outcome.completed and not outcome.success
     assert "not lifted" in outcome.reason
     # The hand may brush a tall object on the way down, but nothing is carried.
@@ -88,9 +88,9 @@ def test_pick_beside_the_object_fails_and_says_so(name: str) -> None:
 
 
 def test_stop_halts_the_arm_where_it_is() -> None:
-    cell = ready_cell("bottle", seed=0)
-    point = vet(truth_grasp(cell), expect=EXPECT, workspace=cell.workspace, arrived_wall_ns=time.time_ns())
-    plan = cell.plan_pick(point)
+    workcell = ready_workcell("bottle", seed=0)
+    point = vet(truth_grasp(workcell), expect=EXPECT, workspace=workcell.workspace, arrived_wall_ns=time.time_ns())
+    plan = workcell.plan_pick(point)
     stop = threading.Event()
     ticks = []
 
@@ -99,25 +99,25 @@ def test_stop_halts_the_arm_where_it_is() -> None:
         if segment == "approach":
             stop.set()
 
-    outcome = cell.run_pick(plan, stop=stop, on_tick=on_tick)
+    outcome = workcell.run_pick(plan, stop=stop, on_tick=on_tick)
     assert not outcome.completed and outcome.reason == "stopped"
     assert "close" not in ticks
-    q_stop = cell.sim.q()
+    q_stop = workcell.sim.q()
     for _ in range(250):  # 1 s
-        cell.sim.step(2)
-    q_rest = cell.sim.q()
+        workcell.sim.step(2)
+    q_rest = workcell.sim.q()
     # The servos brake from the speed the arm had: a short coast, then still.
     assert np.abs(q_rest - q_stop).max() < 0.03
     assert np.abs(q_rest - plan.q_grasp).max() > 0.05  # it did not go on to the grasp
     for _ in range(250):
-        cell.sim.step(2)
-    np.testing.assert_allclose(cell.sim.q(), q_rest, atol=1e-4)
+        workcell.sim.step(2)
+    np.testing.assert_allclose(workcell.sim.q(), q_rest, atol=1e-4)
 
 
 def test_observe_pose_keeps_the_arm_out_of_the_overhead_view() -> None:
-    cell = Cell(CellConfig(object_name="mug", realtime=0))
-    model, data = cell.world.model, cell.world.data
-    np.testing.assert_allclose(cell.sim.q(), OBSERVE_Q, atol=1e-3)
+    workcell = Workcell(WorkcellConfig(object_name="mug", realtime=0))
+    model, data = workcell.world.model, workcell.world.data
+    np.testing.assert_allclose(workcell.sim.q(), OBSERVE_Q, atol=1e-3)
     with mujoco.Renderer(model, 120, 160) as renderer:
         renderer.enable_segmentation_rendering()
         renderer.update_scene(data, camera="overhead")
@@ -138,20 +138,20 @@ def test_grasp_height_goes_below_the_point_but_never_into_the_table() -> None:
 
 
 def test_start_outside_a_joint_range_is_refused_for_limits() -> None:
-    cell = ready_cell("hammer", seed=0)
-    point = deproject(truth_grasp(cell))
-    q_now = cell.sim.q()
+    workcell = ready_workcell("hammer", seed=0)
+    point = deproject(truth_grasp(workcell))
+    q_now = workcell.sim.q()
     q_now[5] = -0.1  # joint 6 below its −0.0175 rad bound
     with pytest.raises(GraspRefused) as info:
-        plan_pick(point, ik=cell.ik, planner=cell.planner, q_now=q_now, width_now=0.08,
-                  observe_q=cell.observe_q(), table_z=TABLE_TOP_Z)
+        plan_pick(point, ik=workcell.ik, planner=workcell.planner, q_now=q_now, width_now=0.08,
+                  observe_q=workcell.observe_q(), table_z=TABLE_TOP_Z)
     assert info.value.check == "limits" and "joint6" in info.value.detail
 
 
 def test_deprojection_agrees_with_the_world_and_turns_the_axis_into_a_closing_yaw() -> None:
-    cell = ready_cell("screwdriver", seed=2)
-    grasp = truth_grasp(cell)
-    ann = cell.world.annotations_world()[0]
+    workcell = ready_workcell("screwdriver", seed=2)
+    grasp = truth_grasp(workcell)
+    ann = workcell.world.annotations_world()[0]
     point = deproject(grasp)
     np.testing.assert_allclose(point.p_world, grasp.p_world)
     # Without p_world, the pixel and depth give the same point.
@@ -163,8 +163,8 @@ def test_deprojection_agrees_with_the_world_and_turns_the_axis_into_a_closing_ya
 
 
 def test_deprojection_refuses_a_point_that_does_not_match_its_frame() -> None:
-    cell = ready_cell("mug", seed=0)
-    grasp = truth_grasp(cell)
+    workcell = ready_workcell("mug", seed=0)
+    grasp = truth_grasp(workcell)
     moved = tuple(np.array(grasp.p_world) + [0.05, 0.0, 0.0])
     with pytest.raises(DeprojectionError, match="does not match its frame"):
         deproject(replace(grasp, p_world=moved))
@@ -173,11 +173,11 @@ def test_deprojection_refuses_a_point_that_does_not_match_its_frame() -> None:
 
 
 def test_camera_frame_round_trip() -> None:
-    cell = ready_cell("kettle", seed=0)
-    frame = camera_frame(cell.world.model, cell.world.data, "overhead", stamp_ns=0)
+    workcell = ready_workcell("kettle", seed=0)
+    frame = camera_frame(workcell.world.model, workcell.world.data, "overhead", stamp_ns=0)
     p_world = camera_to_world(frame, np.array([0.1, -0.05, 0.9]))
     assert p_world[2] == pytest.approx(frame.T_world_camera.p[2] - 0.9)  # looking straight down
-    corners = object_extent(cell.world.model, cell.world.data, OBJECT_BODY)
+    corners = object_extent(workcell.world.model, workcell.world.data, OBJECT_BODY)
     assert corners[:, 2].min() > TABLE_TOP_Z - 0.005
 
 
@@ -186,17 +186,17 @@ def test_hand_camera_observe_pose_looks_down_with_image_up_along_world_x(robot: 
     # Joint 7 is half a turn from home there: a model that differs only by
     # rounding (a user's mesh model) must find the same pose.
     mjcf = str(write_mesh_panda(tmp_path)) if robot == "mesh" else None
-    cell = Cell(CellConfig(object_name="mug", realtime=0, robot_mjcf=mjcf))
-    cell.world.set_arm(cell.observe_q("hand"), gripper_width_m=0.08)
-    R = cell.world.data.cam_xmat[cell.world.model.camera("hand").id].reshape(3, 3)
+    workcell = Workcell(WorkcellConfig(object_name="mug", realtime=0, robot_mjcf=mjcf))
+    workcell.world.set_arm(workcell.observe_q("hand"), gripper_width_m=0.08)
+    R = workcell.world.data.cam_xmat[workcell.world.model.camera("hand").id].reshape(3, 3)
     np.testing.assert_allclose(R[:, 2], [0.0, 0.0, 1.0], atol=1e-2)  # it looks along its −z: straight down
     np.testing.assert_allclose(R[:, 1], [1.0, 0.0, 0.0], atol=1e-2)  # image up is world +x
 
 
 def test_realtime_paces_the_sim_to_the_wall_clock_and_zero_runs_free() -> None:
     for realtime in (1.0, 0.0):
-        cell = Cell(CellConfig(object_name="mug", realtime=realtime))
-        run = cell.run(cell.planner.builder(cell.sim.q(), 0.08).hold("wait", 0.3).build())
+        workcell = Workcell(WorkcellConfig(object_name="mug", realtime=realtime))
+        run = workcell.run(workcell.planner.builder(workcell.sim.q(), 0.08).hold("wait", 0.3).build())
         if realtime:
             assert run.wall_s >= 0.95 * run.duration_s  # never ahead of the wall clock
         else:

@@ -12,14 +12,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from shared.messages import Pick
+from shared.messages import CellSelection
 
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
 
 
 @dataclass(frozen=True, kw_only=True)
-class PickRecord:
+class SelectionRecord:
     """One GRP query: ``index`` counts the run's picks from 0 in order of the
     schedule; ``polygon`` is the chosen cell in original pixels (empty when
     skipped); ``wait_s`` the time the oracle took."""
@@ -34,8 +34,8 @@ class PickRecord:
     reason: str = ""
     wait_s: float = 0.0
 
-    def to_wire(self) -> Pick:
-        return Pick(round=self.round, grid=self.grid, cell=-1 if self.cell is None else self.cell,
+    def to_wire(self) -> CellSelection:
+        return CellSelection(round=self.round, grid=self.grid, cell=-1 if self.cell is None else self.cell,
                     polygon=list(self.polygon), explanation=self.explanation, skipped=self.skipped,
                     reason=self.reason)
 
@@ -70,7 +70,7 @@ class GraspResult:
     clearance_px: float = 0.0
     depth_note: str = ""
     p_camera: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    picks: tuple[PickRecord, ...] = ()
+    picks: tuple[SelectionRecord, ...] = ()
     scene_context: str = ""
     stopped_early: bool = False
     crop: tuple[float, float, float, float] | None = None  # (cu, cv, width, height) of the crop round
@@ -90,8 +90,8 @@ class GraspResult:
     def angle_deg(self) -> float:
         return math.degrees(self.angle_rad)
 
-    def wire_picks(self) -> list[Pick]:
-        """The picks as wire ``shared.messages.Pick`` records, for a ``Grasp``."""
+    def wire_selections(self) -> list[CellSelection]:
+        """The picks as wire ``shared.messages.CellSelection`` records, for a ``Grasp``."""
         return [p.to_wire() for p in self.picks]
 
     def to_dict(self) -> dict:

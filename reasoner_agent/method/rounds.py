@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from reasoner_agent.method.geometry import as_polygon, clip_to_image
-from reasoner_agent.method.result import PickRecord
+from reasoner_agent.method.result import SelectionRecord
 from reasoner_agent.method.tiling import draw_grid
 from reasoner_agent.method.views import ViewSpec, cells_in_original, warp
 from reasoner_agent.oracles.base import CellAnswer, GridView, Oracle, SceneHint
@@ -24,7 +24,7 @@ from reasoner_agent.oracles.base import CellAnswer, GridView, Oracle, SceneHint
 
 @dataclass(frozen=True, kw_only=True)
 class RoundOutcome:
-    picks: list[PickRecord]
+    picks: list[SelectionRecord]
     masks: list[np.ndarray]  # polygons of the picks not skipped, in order
     wait_s: float  # wall time spent waiting on the oracle
     views_s: float  # time spent warping and drawing
@@ -57,7 +57,7 @@ def ask(oracle: Oracle, views: list[GridView], prompts: list[str], *,
 
 def _timed(oracle: Oracle, view: GridView, prompt: str) -> CellAnswer:
     start = time.perf_counter()
-    answer = oracle.pick_cell(view, prompt=prompt)
+    answer = oracle.select_cell(view, prompt=prompt)
     if not isinstance(answer, CellAnswer):
         raise TypeError(f"oracle {oracle.name!r} returned {type(answer).__name__}, expected CellAnswer")
     if answer.wait_s <= 0.0:
@@ -81,18 +81,18 @@ def run_round(oracle: Oracle, rgb: np.ndarray, depth: np.ndarray | None, spec: V
     return RoundOutcome(picks=picks, masks=masks, wait_s=wait_s, views_s=asked - start)
 
 
-def record(view: GridView, answer: CellAnswer, *, width: int, height: int) -> PickRecord:
+def record(view: GridView, answer: CellAnswer, *, width: int, height: int) -> SelectionRecord:
     """The pick an answer makes: its cell as a polygon of the original image,
     or skipped with the reason (no cell read, out of range, off the image)."""
     base = dict(index=view.index, round=view.round, grid=(view.cols, view.rows), explanation=answer.explanation,
                 wait_s=answer.wait_s)
     cell = answer.cell
     if cell is None:
-        return PickRecord(cell=None, skipped=True, reason=answer.error or "the oracle gave no cell", **base)
+        return SelectionRecord(cell=None, skipped=True, reason=answer.error or "the oracle gave no cell", **base)
     if not 0 <= cell < view.n_cells:
-        return PickRecord(cell=cell, skipped=True, reason=f"cell {cell} is outside 0..{view.n_cells - 1}", **base)
+        return SelectionRecord(cell=cell, skipped=True, reason=f"cell {cell} is outside 0..{view.n_cells - 1}", **base)
     polygon = clip_to_image(as_polygon(view.cells_px[cell]), width, height)
     if polygon is None:
-        return PickRecord(cell=cell, skipped=True, reason=f"cell {cell} lies outside the image", **base)
+        return SelectionRecord(cell=cell, skipped=True, reason=f"cell {cell} lies outside the image", **base)
     corners = tuple((float(u), float(v)) for u, v in polygon)
-    return PickRecord(cell=cell, polygon=corners, **base)
+    return SelectionRecord(cell=cell, polygon=corners, **base)

@@ -83,7 +83,7 @@ class Oracle(Protocol):
         """SCP: one sentence about the principal object of ``image`` (RGB uint8)."""
         ...
 
-    def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
+    def select_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
         """GRP: the best grasp cell of ``view`` (0 .. view.n_cells-1)."""
         ...
 

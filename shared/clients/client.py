@@ -26,7 +26,7 @@ class StepTimeout(OracleGraspError):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Scene:
+class WorldSnapshot:
     """The world after a reset: its model (annotations included) and a state."""
 
     model: SimModel
@@ -74,7 +74,7 @@ class _Mailbox:
             return self._latest
 
 
-class CellClient:
+class WorkcellClient:
     """Commands the arm, asks the reasoner, and waits for their answers."""
 
     def __init__(self, rt: AgentRuntime, *, arm: str = "panda", world: str = "cell", camera: str = "overhead",
@@ -105,7 +105,7 @@ class CellClient:
                 return codec.decode(reply.ok.payload.to_bytes(), SimModel)
         raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within {timeout_s:.0f} s")
 
-    def reset(self, *, seed: int = -1, object_name: str = "", timeout_s: float = 60.0) -> Scene:
+    def reset(self, *, seed: int = -1, object_name: str = "", timeout_s: float = 60.0) -> WorldSnapshot:
         """A new scene; returns once the world publishes its new model id."""
         before = self.states.latest()
         old_id = before.model_id if before is not None else None
@@ -115,7 +115,7 @@ class CellClient:
         while model.model_id != state.model_id:  # the queryable may answer for the previous scene once
             state = self.states.wait(lambda s: True, timeout_s, "SimState")
             model = self.sim_model()
-        return Scene(model=model, state=state)
+        return WorldSnapshot(model=model, state=state)
 
     def pick(self, *, options: GraspOptions | None = None, timeout_s: float = 180.0) -> tuple[PickResult, Grasp | None]:
         """One pick cycle run by the arm; the result and the grasp it executed (if any)."""

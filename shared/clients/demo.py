@@ -16,8 +16,8 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from shared.clients.client import CellClient, StepTimeout
-from shared.clients.launcher import AgentDied, AgentSpec, Cell, interrupt_on_sigterm
+from shared.clients.client import WorkcellClient, StepTimeout
+from shared.clients.launcher import AgentDied, AgentSpec, ProcessGroup, interrupt_on_sigterm
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.oracle_names import CELL_ORACLES, HTTP_ORACLES
@@ -25,7 +25,7 @@ from shared.session import AgentRuntime
 
 
 @dataclass(frozen=True, kw_only=True)
-class CellOptions:
+class WorkcellOptions:
     """How the demo and eval start the cell."""
 
     oracle: str = "geometric"
@@ -45,7 +45,7 @@ class CellOptions:
             raise OracleGraspError(f"--oracle {self.oracle} needs --base-url (e.g. http://gpu-host:8000/v1) and --model")
 
 
-def cell_specs(opts: CellOptions) -> list[AgentSpec]:
+def workcell_specs(opts: WorkcellOptions) -> list[AgentSpec]:
     """The agent processes of a one-machine cell, in start order."""
     specs = []
     if opts.record is not None:
@@ -64,7 +64,7 @@ def cell_specs(opts: CellOptions) -> list[AgentSpec]:
     return specs
 
 
-def add_cell_arguments(p: argparse.ArgumentParser) -> None:
+def add_workcell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--oracle", choices=CELL_ORACLES, default="geometric",
                    help="geometric (embedded, default), annotation (sim ground truth: the method's ceiling), openai/ollama (an LMM server)")
     p.add_argument("--base-url", default="", help="LMM server for --oracle openai/ollama, e.g. http://gpu-host:8000/v1")
@@ -78,9 +78,9 @@ def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="count", default=0)
 
 
-def cell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None = None) -> CellOptions:
-    """The CellOptions of the flags :func:`add_cell_arguments` added; raises OracleGraspError."""
-    return CellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
+def workcell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None = None) -> WorkcellOptions:
+    """The WorkcellOptions of the flags :func:`add_workcell_arguments` added; raises OracleGraspError."""
+    return WorkcellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
                        realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=log_dir,
                        robot_mjcf=args.robot_mjcf)
 
@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", type=Path, default=None, help="MCAP file to record the bus to (default OUT/cell.mcap)")
     p.add_argument("--no-record", action="store_true", help="do not record")
     p.add_argument("--pick-timeout", type=float, default=180.0, help="seconds one pick may take")
-    add_cell_arguments(p)
+    add_workcell_arguments(p)
     return p
 
 
@@ -127,7 +127,7 @@ def _fmt_ms(v: float | None) -> str:
     return "–" if v is None else f"{v * 1000:.1f} ms"
 
 
-def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: float) -> PickLine:
+def run_pick(client: WorkcellClient, index: int, seed: int, out: Path, timeout_s: float) -> PickLine:
     scene = client.reset(seed=seed)
     result, grasp = client.pick(timeout_s=timeout_s)
     overlay = ""
@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else (lambda s: print(s, flush=True))
     interrupt_on_sigterm()
     try:
-        opts = cell_options(args, log_dir=out / "logs", record=record)
+        opts = workcell_options(args, log_dir=out / "logs", record=record)
     except OracleGraspError as exc:
         print(f"oracle-grasp demo: error: {exc}", file=sys.stderr)
         return 2
@@ -191,11 +191,11 @@ def main(argv: list[str] | None = None) -> int:
     lines: list[PickLine] = []
     say(f"starting the cell (router, {'recorder, ' if record else ''}arm, camera, reasoner with the {args.oracle} oracle); logs in {opts.log_dir}")
     try:
-        with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
-                AgentRuntime(role="demo", settings=cell.settings, handle_signals=False) as rt:
-            client = CellClient(rt, watchdog=cell.check)
+        with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as group, \
+                AgentRuntime(role="demo", settings=group.settings, handle_signals=False) as rt:
+            client = WorkcellClient(rt, watchdog=group.check)
             client.latest_state(timeout_s=60)
-            say(f"cell up in {time.monotonic() - start:.1f} s (router {cell.endpoint}); {args.picks} picks")
+            say(f"cell up in {time.monotonic() - start:.1f} s (router {group.endpoint}); {args.picks} picks")
             for i in range(1, args.picks + 1):
                 lines.append(run_pick(client, i, args.seed + i - 1, out, args.pick_timeout))
                 say(lines[-1].text(args.picks))

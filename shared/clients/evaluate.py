@@ -21,9 +21,9 @@ from shared.annotations import SceneHint, project_annotations
 
 from shared.projection import pixel_to_camera
 from shared.clients import report
-from shared.clients.client import CellClient, StepTimeout
-from shared.clients.demo import add_cell_arguments, cell_options, cell_specs, default_out
-from shared.clients.launcher import AgentDied, Cell, interrupt_on_sigterm
+from shared.clients.client import WorkcellClient, StepTimeout
+from shared.clients.demo import add_workcell_arguments, workcell_options, workcell_specs, default_out
+from shared.clients.launcher import AgentDied, ProcessGroup, interrupt_on_sigterm
 from shared.clients.metrics import axis_error_deg, closest
 from shared.clients.progress import Progress
 from shared.errors import OracleGraspError
@@ -92,7 +92,7 @@ def variants(ablation: bool, k_sweep: bool) -> dict[str, GraspOptions]:
     return out
 
 
-def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
+def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
               sheet: dict[str, bytes]) -> list[Trial]:
     scene = client.reset(object_name=obj, seed=seed)
     ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
@@ -128,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object")
     p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
     p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
-    add_cell_arguments(p)
+    add_workcell_arguments(p)
     p.set_defaults(realtime=0.0)
     return p
 
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or default_out("eval")
     interrupt_on_sigterm()
     try:
-        opts = cell_options(args, log_dir=out / "logs")
+        opts = workcell_options(args, log_dir=out / "logs")
     except OracleGraspError as exc:
         print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
         return 2
@@ -151,9 +151,9 @@ def main(argv: list[str] | None = None) -> int:
     sheet: dict[str, bytes] = {}
     start = time.monotonic()
     try:
-        with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
-                AgentRuntime(role="eval", settings=cell.settings, handle_signals=False) as rt:
-            client = CellClient(rt, watchdog=cell.check)
+        with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as group, \
+                AgentRuntime(role="eval", settings=group.settings, handle_signals=False) as rt:
+            client = WorkcellClient(rt, watchdog=group.check)
             client.latest_state(timeout_s=60)
             library = client.sim_model().library
             objects = _objects(args.objects, library)

@@ -65,8 +65,9 @@ class _Running:
 
 
 @dataclass
-class Cell:
-    """A router plus agents on loopback. Use as a context manager."""
+class ProcessGroup:
+    """The cell's processes on this machine: a router plus agents on loopback.
+    Use as a context manager."""
 
     specs: list[AgentSpec]
     log_dir: Path
@@ -79,7 +80,7 @@ class Cell:
     def settings(self) -> ZenohSettings:
         return ZenohSettings(mode="client", connect=(self.endpoint,), prefix=self.prefix)
 
-    def __enter__(self) -> "Cell":
+    def __enter__(self) -> "ProcessGroup":
         self.log_dir.mkdir(parents=True, exist_ok=True)
         try:
             self._spawn(AgentSpec(name="router", argv=["router", "--listen", self.endpoint, "--prefix", self.prefix],

@@ -35,13 +35,13 @@ def tables(rows: list, *, oracle: str, wall_s: float) -> dict[str, Any]:
     variants = sorted({r.variant for r in rows})
     per_object = {}
     for obj in objects:
-        cell = {}
+        row = {}
         for title, variant, metric in TABLE2_COLUMNS:
             trials = by.get((obj, variant), [])
-            cell[title] = rmse([t.pos_err_mm for t in trials]) if metric == "pos" else mae([t.ori_err_deg for t in trials])
+            row[title] = rmse([t.pos_err_mm for t in trials]) if metric == "pos" else mae([t.ori_err_deg for t in trials])
         picks = by.get((obj, "full"), [])
-        cell["success %"] = 100 * np.mean([bool(t.success) for t in picks]) if picks else math.nan
-        per_object[obj] = cell
+        row["success %"] = 100 * np.mean([bool(t.success) for t in picks]) if picks else math.nan
+        per_object[obj] = row
     columns = [c[0] for c in TABLE2_COLUMNS] + ["success %"]
     totals = {c: asdict(mean_std([per_object[o][c] for o in objects])) for c in columns}
     table1 = {v: {"NRMSE x1e2": asdict(mean_std([t.nrmse_x100 for o in objects for t in by[(o, v)]])),
@@ -72,8 +72,8 @@ def markdown(res: dict[str, Any]) -> str:
     lines = [f"# ORACLE-Grasp eval ({res['oracle']} oracle, {res['trials']} picks)", "",
              "## Table 2: grasp accuracy and pick success per object", "",
              "| Object | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
-    for obj, cell in t2["per_object"].items():
-        lines.append(f"| {obj} | " + " | ".join(_num(cell[c]) for c in cols) + " |")
+    for obj, row in t2["per_object"].items():
+        lines.append(f"| {obj} | " + " | ".join(_num(row[c]) for c in cols) + " |")
     lines.append("| **Total** | " + " | ".join(_ms(t2["total"][c]) for c in cols) + " |")
     lines += ["", "Columns without data (–) belong to ablations not run (use --ablation).", "",
               "## Table 1: image metrics (no depth refinement)", "", "| Variant | NRMSE (×10²) | Orientation MAE (°) |",

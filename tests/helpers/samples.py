@@ -6,7 +6,7 @@ import numpy as np
 
 from shared.messages import (
     ArmCommand, ArmState, FrameRef, Grasp, GraspAnnotation, GraspOptions, GraspRequest, Header, Image, Intrinsics,
-    Pick, PickResult, Pose, RgbdFrame, SimModel, SimState, Trajectory,
+    CellSelection, PickResult, Pose, RgbdFrame, SimModel, SimState, Trajectory,
 )
 
 EDGE_HEADER = Header(seq=2**63 - 1, stamp_ns=0, wall_ns=1_765_000_000_000_000_000)
@@ -37,9 +37,9 @@ def all_messages() -> list:
         GraspRequest(header=Header(), request_id="ü-ñ", camera="overhead"),
         Grasp(header=Header(seq=3), request_id="r-1", frame=frame_ref, pixel=(0.0, 479.5), refined_pixel=(1.0, 2.0),
               angle_rad=-np.pi / 2, depth_m=0.512, p_camera=(0.01, -0.02, 0.512), p_world=(0.5, 0.0, 0.02),
-              picks=[Pick(round="initial", grid=(3, 4), cell=11, polygon=[(0.0, 0.0), (10.5, 0.0), (10.5, 10.0), (0.0, 10.0)],
+              picks=[CellSelection(round="initial", grid=(3, 4), cell=11, polygon=[(0.0, 0.0), (10.5, 0.0), (10.5, 10.0), (0.0, 10.0)],
                           explanation="the handle"),
-                     Pick(round="crop", grid=(5, 5), cell=-1, skipped=True, reason="no valid cell in reply")],
+                     CellSelection(round="crop", grid=(5, 5), cell=-1, skipped=True, reason="no valid cell in reply")],
               scene_context="A mug with a handle.", stopped_early=True, queries=7, skipped_picks=1,
               timings_s={"scp": 0.9, "total": 7.7}, oracle="openai", model="llama3.2-vision"),
         Grasp(header=Header(), frame=frame_ref, status="failed", error="oracle unavailable"),

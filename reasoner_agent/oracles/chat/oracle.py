@@ -3,7 +3,7 @@ bounded re-asking of a GRP whose reply names no valid cell.
 
 A backend (OpenAI-compatible, Ollama native) only says how a request body is
 built and where the reply text sits in the answer; this base turns that into
-:meth:`describe` (SCP) and :meth:`pick_cell` (GRP). Thread-safe: the picks
+:meth:`describe` (SCP) and :meth:`select_cell` (GRP). Thread-safe: the picks
 of one round are asked concurrently over one connection pool.
 """
 
@@ -186,7 +186,7 @@ class ChatOracle:
                     self.url, 1 + self.config.reply_retries)
         return ""
 
-    def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
+    def select_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
         """GRP. A reply without a valid cell is asked again (``reply_retries``);
         429/5xx on every attempt gives ``cell=None`` with the reason, so the
         pick is skipped. Raises OracleUnavailable when the server is down, and

@@ -41,7 +41,7 @@ _JSON_CELL_KEYS = ("grid_cell", "cell", "gridcell", "grid cell")
 @dataclass(frozen=True, kw_only=True)
 class ParsedReply:
     """A GRP reply read: ``cell`` is None when no valid cell could be read,
-    with ``error`` saying why (shown in the Pick's ``reason``)."""
+    with ``error`` saying why (shown in the CellSelection's ``reason``)."""
 
     cell: int | None
     explanation: str = ""

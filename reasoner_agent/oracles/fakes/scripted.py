@@ -58,7 +58,7 @@ class ScriptedOracle:
             self.descriptions.append(prompt)
         return self.context
 
-    def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
+    def select_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
         with self._lock:
             self.calls.append(Call(index=view.index, round=view.round, grid=(view.cols, view.rows), prompt=prompt))
         if self.delay_s > 0.0:
@@ -78,7 +78,7 @@ class ScriptedOracle:
 
     @classmethod
     def aiming_at(cls, points: Sequence[tuple[float, float]], **kwargs) -> "ScriptedOracle":
-        """Pick i answers the cell holding ``points[i % len(points)]`` (original
+        """Query i answers the cell holding ``points[i % len(points)]`` (original
         pixels), or the cell nearest it when the view does not show it."""
         targets = [tuple(map(float, p)) for p in points]
         return cls(answers=lambda view, _prompt: cell_at(view, targets[view.index % len(targets)]), **kwargs)

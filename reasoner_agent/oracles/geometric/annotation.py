@@ -87,7 +87,7 @@ class AnnotationOracle:
             return f"A {name}, to be grasped where its annotation says."
         return f"A {name}, to be grasped by its {_listed(labels)}."
 
-    def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
+    def select_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
         """A cell showing the chosen annotation's part (centre with its noise), or
         the cell nearest the centre when the part is outside the view. Raises
         OracleError without a hint, or when the chosen annotation does not exist."""

@@ -38,7 +38,7 @@ from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
 from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, resize_to, work_scale, work_size
 from reasoner_agent.oracles.geometric.shape import ObjectShape, analyse
-from reasoner_agent.oracles.geometric.wording import describe_shape, explain_pick
+from reasoner_agent.oracles.geometric.wording import describe_shape, explain_selection
 from shared.errors import ConfigError
 
 MAX_MEAN_GREY_DIFFERENCE = 12.0  # a view and a warped source closer than this show the same frame
@@ -144,7 +144,7 @@ class GeometricOracle:
         _check_rgb(image, "image")
         return describe_shape(self._source(image, None, np.array([[1.0, 0, 0], [0, 1.0, 0]])).shape)
 
-    def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
+    def select_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
         """A cell of ``view`` that shows the grasp region (see the module docstring).
         Raises ValueError when ``view.raw`` is not (H, W, 3) uint8."""
         started = time.perf_counter()
@@ -162,7 +162,7 @@ class GeometricOracle:
             target = found.peak or ((found.heat.shape[1] - 1) / 2.0, (found.heat.shape[0] - 1) / 2.0)
             cell = int(np.argmin(np.linalg.norm(cells.mean(axis=1) - np.asarray(target), axis=1)))
             share = 0.0
-        explanation = explain_pick(found.shape, share=share, in_view=in_view)
+        explanation = explain_selection(found.shape, share=share, in_view=in_view)
         return CellAnswer(cell=cell, explanation=explanation, raw_reply=f"GRID_CELL: {cell}\nEXPLANATION: {explanation}",
                           wait_s=time.perf_counter() - started)
 

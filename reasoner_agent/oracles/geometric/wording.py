@@ -71,7 +71,7 @@ def describe_shape(shape: ObjectShape) -> str:
     return f"{subject} with no distinct handle; the centre of its body is the most stable section to grasp."
 
 
-def explain_pick(shape: ObjectShape, *, share: float, in_view: bool) -> str:
+def explain_selection(shape: ObjectShape, *, share: float, in_view: bool) -> str:
     """A GRP explanation for the chosen cell (``share``: its part of the grasp region in view)."""
     if not shape.found:
         return "No object stands out from the background, so the cell nearest the middle of the view."

@@ -1,6 +1,7 @@
-"""The simulated cell the arm agent owns: the world, its sim, IK and the planner.
+"""The simulated workcell the arm agent owns: the world, its simulation, IK
+and the planner.
 
-No Zenoh here: :class:`Cell` answers in messages (SimState, ArmState,
+No Zenoh here: :class:`Workcell` answers in messages (SimState, ArmState,
 SimModel) and plans, and runs plans on the sim; the agent puts them on the
 bus. Only the sim thread may call it.
 
@@ -23,7 +24,7 @@ from arm_agent.pick import Execution, PickOutcome, control_substeps, execute, ru
 from arm_agent.pick_plan import PickConfig, PickPlan, plan_pick, start_open
 from arm_agent.planner import Plan, Planner
 from arm_agent.safety import Workspace
-from arm_agent.sim import CellSim
+from arm_agent.sim import Simulation
 from arm_agent.scene import OBJECT_BODY, TABLE_TOP_Z, WorldConfig
 from arm_agent.world import OBSERVE_Q, World
 from shared.errors import ConfigError
@@ -34,7 +35,9 @@ _AT_POSE_TOL_RAD = 0.01
 
 
 @dataclass(frozen=True, kw_only=True)
-class CellConfig:
+class WorkcellConfig:
+    """The simulated workcell: scene seed and object, real-time factor, speed, robot model, pick, workspace."""
+
     seed: int = 0
     object_name: str = ""  # "" = drawn from the seed
     realtime: float = 1.0  # 1 = real time, 0 = as fast as the CPU allows
@@ -51,9 +54,13 @@ class CellConfig:
             raise ConfigError(f"--speed: expected a fraction of Franka's limits in (0, 1], got {self.speed}")
 
 
-class Cell:
-    def __init__(self, config: CellConfig | None = None) -> None:
-        self.config = config or CellConfig()
+class Workcell:
+    """The robot cell in simulation: the world of the current scene, its
+    simulation, IK, the planner and the workspace, with the plans and
+    messages the agent needs (no bus)."""
+
+    def __init__(self, config: WorkcellConfig | None = None) -> None:
+        self.config = config or WorkcellConfig()
         cfg = self.config
         self.limits = ArmLimits(speed=cfg.speed)
         self.planner = Planner(self.limits)
@@ -71,7 +78,7 @@ class Cell:
 
     def _bind(self) -> None:
         # Every reset compiles a new model: ids and MjData belong to it.
-        self.sim = CellSim(self.world.model, self.world.data, realtime=self.config.realtime, object_body=OBJECT_BODY)
+        self.sim = Simulation(self.world.model, self.world.data, realtime=self.config.realtime, object_body=OBJECT_BODY)
         self.ik = IkSolver(self.world.model, limits=self.limits)
 
     def _observe_poses(self) -> dict[str, np.ndarray]:
