@@ -28,11 +28,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from arm_agent.agent import ArmAgent, ArmConfig  # noqa: E402
-from arm_agent.workcell import Workcell, WorkcellConfig  # noqa: E402
 from arm_agent.limits import FRANKA_HOME_Q  # noqa: E402
 from arm_agent.objects import object_names  # noqa: E402
 from arm_agent.safety import Expectation, vet  # noqa: E402
 from arm_agent.truth import annotated_grasp  # noqa: E402
+from arm_agent.workcell import Workcell, WorkcellConfig  # noqa: E402
 from shared.session import AgentRuntime, ZenohSettings, open_session  # noqa: E402
 
 PLAN_TARGET_MS = 20.0

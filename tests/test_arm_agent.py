@@ -21,14 +21,14 @@ import numpy as np
 import pytest
 
 from arm_agent.agent import ArmAgent, ArmConfig
-from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.deproject import camera_to_world
 from arm_agent.limits import ArmLimits
 from arm_agent.pick_plan import PickConfig
 from arm_agent.planner import Planner
 from arm_agent.safety import Workspace
-from arm_agent.truth import annotated_grasp
 from arm_agent.scene import TABLE_TOP_Z
+from arm_agent.truth import annotated_grasp
+from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.world import OBSERVE_Q, annotation_to_world, load_world_mjcf
 from shared import codec
 from shared.keys import Keys

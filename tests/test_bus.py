@@ -11,8 +11,8 @@ import zenoh
 from shared import codec
 from shared.keys import Keys
 from shared.messages import ArmCommand, Grasp, Header, PickResult
-from tests.helpers.processes import start_peer
 from tests.helpers.inbox import Inbox
+from tests.helpers.processes import start_peer
 
 KEYS = Keys()
 
@@ -78,8 +78,8 @@ def test_clients_resume_quickly_after_a_router_restart():
     import queue
     import time
 
-    from shared.session import ZenohSettings, open_session
     from shared.clients.launcher import free_port
+    from shared.session import ZenohSettings, open_session
     from tests.helpers.processes import start_router
 
     port = free_port()

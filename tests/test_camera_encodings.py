@@ -21,8 +21,8 @@ from shared.images import decode_depth_m, decode_rgb
 from shared.keys import Keys
 from shared.messages import RgbdFrame
 from shared.session import AgentRuntime
-from tests.helpers.processes import REPO, agent_env
 from tests.helpers.inbox import Inbox
+from tests.helpers.processes import REPO, agent_env
 from tests.helpers.sim_world import WORLD, World, put_until_seen
 
 W, H = 160, 120

@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 
 from reasoner_agent.oracles.base import GridView, OracleError, OracleUnavailable
-from reasoner_agent.oracles.chat.oracle import cell_regex
-from reasoner_agent.oracles.fakes.replies import grid_from_prompt
-from reasoner_agent.oracles.fakes.server import FakeLmmServer, Fault
 from reasoner_agent.oracles.chat.ollama import OllamaConfig, OllamaOracle
 from reasoner_agent.oracles.chat.openai import OpenAIConfig, OpenAIOracle
+from reasoner_agent.oracles.chat.oracle import cell_regex
 from reasoner_agent.oracles.chat.reply import parse_cell_reply
 from reasoner_agent.oracles.chat.transport import ServerRejected, retry_after_s
+from reasoner_agent.oracles.fakes.replies import grid_from_prompt
+from reasoner_agent.oracles.fakes.server import FakeLmmServer, Fault
 from shared.errors import ConfigError
 from tests.helpers.processes import REPO, agent_env
 

@@ -10,14 +10,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.deproject import DeprojectionError, camera_to_world, deproject
 from arm_agent.ik import wrap_angle
 from arm_agent.objects import object_names
 from arm_agent.pick_plan import PickConfig, grasp_height, plan_pick
 from arm_agent.safety import Expectation, GraspRefused, vet
-from arm_agent.truth import annotated_grasp, camera_frame, object_extent, off_object_point
 from arm_agent.scene import OBJECT_BODY, TABLE_TOP_Z
+from arm_agent.truth import annotated_grasp, camera_frame, object_extent, off_object_point
+from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.world import OBSERVE_Q
 from shared.messages import replace
 from tests.helpers.mesh_panda import write_mesh_panda

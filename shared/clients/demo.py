@@ -20,6 +20,7 @@ from shared.clients.client import WorkcellClient, StepTimeout
 from shared.clients.launcher import AgentDied, AgentSpec, ProcessGroup, interrupt_on_sigterm
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
+from shared.messages import METHODS
 from shared.oracle_names import CELL_ORACLES, HTTP_ORACLES
 from shared.session import AgentRuntime
 
@@ -37,8 +38,11 @@ class WorkcellOptions:
     record: Path | None = None
     log_dir: Path = Path("out/logs")
     robot_mjcf: str = ""
+    method: str = "paper"  # the reasoner's --method: what requests naming none get
 
     def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise OracleGraspError(f"--method {self.method!r}: expected one of {list(METHODS)}")
         if self.oracle not in CELL_ORACLES:
             raise OracleGraspError(f"--oracle {self.oracle!r}: expected one of {list(CELL_ORACLES)}")
         if self.oracle in HTTP_ORACLES and not self.base_url:
@@ -55,7 +59,7 @@ def workcell_specs(opts: WorkcellOptions) -> list[AgentSpec]:
                        + (["--robot-mjcf", opts.robot_mjcf] if opts.robot_mjcf else []), role="arm", stop_order=2))
     specs.append(AgentSpec(name="camera", argv=["camera", "--source", "mujoco", "--world", "cell", "--camera", "overhead",
                                                 "--rate", str(opts.camera_rate_hz)], role="camera", stop_order=0))
-    reasoner = ["reasoner", "--oracle", opts.oracle, "--cameras", "overhead"]
+    reasoner = ["reasoner", "--oracle", opts.oracle, "--cameras", "overhead", "--method", opts.method]
     if opts.base_url:
         reasoner += ["--base-url", opts.base_url]
     if opts.model:
@@ -78,11 +82,12 @@ def add_workcell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="count", default=0)
 
 
-def workcell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None = None) -> WorkcellOptions:
+def workcell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None = None,
+                     method: str = "paper") -> WorkcellOptions:
     """The WorkcellOptions of the flags :func:`add_workcell_arguments` added; raises OracleGraspError."""
     return WorkcellOptions(oracle=args.oracle, base_url=args.base_url, model=args.model, seed=args.seed,
                        realtime=args.realtime, camera_rate_hz=args.camera_rate, record=record, log_dir=log_dir,
-                       robot_mjcf=args.robot_mjcf)
+                       robot_mjcf=args.robot_mjcf, method=method)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -92,6 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", type=Path, default=None, help="MCAP file to record the bus to (default OUT/cell.mcap)")
     p.add_argument("--no-record", action="store_true", help="do not record")
     p.add_argument("--pick-timeout", type=float, default=180.0, help="seconds one pick may take")
+    p.add_argument("--method", choices=METHODS, default="paper",
+                   help="paper: ORACLE-Grasp as published; refined: with the refinements that use colour and depth")
     add_workcell_arguments(p)
     return p
 
@@ -183,13 +190,13 @@ def main(argv: list[str] | None = None) -> int:
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else (lambda s: print(s, flush=True))
     interrupt_on_sigterm()
     try:
-        opts = workcell_options(args, log_dir=out / "logs", record=record)
+        opts = workcell_options(args, log_dir=out / "logs", record=record, method=args.method)
     except OracleGraspError as exc:
         print(f"oracle-grasp demo: error: {exc}", file=sys.stderr)
         return 2
     start = time.monotonic()
     lines: list[PickLine] = []
-    say(f"starting the cell (router, {'recorder, ' if record else ''}arm, camera, reasoner with the {args.oracle} oracle); logs in {opts.log_dir}")
+    say(f"starting the cell (router, {'recorder, ' if record else ''}arm, camera, reasoner with the {args.oracle} oracle, {args.method} method); logs in {opts.log_dir}")
     try:
         with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as group, \
                 AgentRuntime(role="demo", settings=group.settings, handle_signals=False) as rt:

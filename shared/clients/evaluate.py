@@ -16,10 +16,10 @@ import json
 import sys
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 from shared.annotations import SceneHint, project_annotations
 
-from shared.projection import pixel_to_camera
 from shared.clients import report
 from shared.clients.client import WorkcellClient, StepTimeout
 from shared.clients.demo import add_workcell_arguments, workcell_options, workcell_specs, default_out
@@ -28,7 +28,9 @@ from shared.clients.metrics import axis_error_deg, closest
 from shared.clients.progress import Progress
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
-from shared.messages import Grasp, GraspOptions, SimModel, SimState
+from shared.projection import pixel_to_camera
+from shared.messages import (METHODS, REFINEMENTS, SCANNED_OBJECT_PREFIX, Grasp, GraspOptions, SimModel, SimState,
+                             replace)
 from shared.session import AgentRuntime
 
 # The paper's ablations (Table 2: w/o GR, w/o OR, w/o BE; Table 1: w/o SCP).
@@ -41,6 +43,7 @@ ABLATIONS: dict[str, GraspOptions] = {
 K_SWEEP = (3, 4, 5, 6)
 # Scene seed of trial t of the library's object i: --seed + 100·t + i, as bench/bench_oracles.py.
 SEED_STRIDE = 100
+SCANNED_SET = "libero"  # --objects libero: every scanned object the arm reports
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -85,15 +88,21 @@ def scene_seed(*, base: int, trial: int, object_index: int, library_size: int = 
     return base + max(SEED_STRIDE, library_size) * trial + object_index
 
 
-def variants(ablation: bool, k_sweep: bool) -> dict[str, GraspOptions]:
+def variants(ablation: bool, k_sweep: bool, *, method: str = "paper") -> dict[str, GraspOptions]:
+    """The grasp requests made on each scene before the pick, by variant name,
+    all in ``method``; with ``refined`` the ablation also leaves out each
+    refinement in turn (``no_<name>``)."""
     out = dict(ABLATIONS) if ablation else {}
+    if ablation and method == "refined":
+        out.update({f"no_{name}": GraspOptions(refinements=[r for r in REFINEMENTS if r != name])
+                    for name in REFINEMENTS})
     if k_sweep:
         out.update({f"K={k}": GraspOptions(iterations=k, early_stop=False) for k in K_SWEEP})
-    return out
+    return {name: replace(o, method=method) for name, o in out.items()}
 
 
 def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
-              sheet: dict[str, bytes]) -> list[Trial]:
+              sheet: dict[str, bytes], *, method: str = "paper") -> list[Trial]:
     scene = client.reset(object_name=obj, seed=seed)
     ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
     rows = []
@@ -103,7 +112,7 @@ def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dic
         rows.append(score(grasp, _hint(scene.model, state, grasp), variant=name, **ident))
         progress.step(f"{obj} #{trial} {name}")
     state = client.latest_state()
-    result, grasp = client.pick()
+    result, grasp = client.pick(options=GraspOptions(method=method))
     hint = _hint(scene.model, state, grasp) if grasp is not None else None
     if hint is not None:
         row = score(grasp, hint, variant="full", **ident)
@@ -124,8 +133,13 @@ def _hint(model: SimModel, state: SimState, grasp: Grasp) -> SceneHint:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="oracle-grasp eval", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--objects", default="all", help="'all' or a comma list of library objects (e.g. mug,hammer)")
+    p.add_argument("--objects", default="all",
+                   help="'all' (the bundled library), 'libero' (the scanned library, with the 'objects' extra), or a "
+                        "comma list of objects and object files (e.g. mug,libero:red_coffee_mug,cup.xml)")
     p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object")
+    p.add_argument("--method", choices=METHODS, default="paper",
+                   help="paper: ORACLE-Grasp as published; refined: with the refinements that use colour and depth "
+                        "(with --ablation, each left out in turn)")
     p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
     p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
     add_workcell_arguments(p)
@@ -146,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     except OracleGraspError as exc:
         print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
         return 2
-    extra = variants(args.ablation, args.k_sweep)
+    extra = variants(args.ablation, args.k_sweep, method=args.method)
     rows: list[Trial] = []
     sheet: dict[str, bytes] = {}
     start = time.monotonic()
@@ -162,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
                 index = library.index(obj) if obj in library else i
                 for t in range(args.trials):
                     seed = scene_seed(base=args.seed, trial=t, object_index=index, library_size=len(library))
-                    rows += run_scene(client, obj, t, seed, extra, progress, sheet)
+                    rows += run_scene(client, obj, t, seed, extra, progress, sheet, method=args.method)
     except KeyboardInterrupt:
         print("interrupted: the cell is stopped; partial results not written", file=sys.stderr)
         return 130
@@ -180,12 +194,18 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _objects(spec: str, library: list[str]) -> list[str]:
-    if spec == "all":
-        if not library:
-            raise OracleGraspError("the arm did not report its object library; name objects with --objects a,b")
-        return list(library)
+    """The objects ``--objects`` names: ``all`` (the bundled library), ``libero`` (the scanned one, when the arm
+    has it), or a comma list of names and object files (paths, made absolute: the arm agent opens them)."""
+    if spec in ("all", SCANNED_SET):
+        chosen = [n for n in library if n.startswith(SCANNED_OBJECT_PREFIX) == (spec == SCANNED_SET)]
+        if not chosen:
+            hint = "install it with pip install -e '.[objects]'" if spec == SCANNED_SET else "name objects with --objects a,b"
+            raise OracleGraspError(f"the arm reported no objects for --objects {spec}; {hint}")
+        return chosen
     names = [s.strip() for s in spec.split(",") if s.strip()]
-    unknown = [n for n in names if library and n not in library]
+    names = [str(Path(n).resolve()) if n not in library and Path(n).is_file() else n for n in names]
+    unknown = [n for n in names if library and n not in library and not Path(n).is_file()]
     if unknown:
-        raise OracleGraspError(f"unknown objects {unknown}; the library has: {', '.join(library)}")
+        raise OracleGraspError(f"unknown objects {unknown}; the library has: {', '.join(library)}; "
+                               "or give an object file (.xml, .obj, .stl)")
     return names

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, OracleError, PixelAnnotation, SceneHint
+from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
 from shared.errors import ConfigError
 
 PART_ASPECT = 4.0  # the annotated part's length over its width

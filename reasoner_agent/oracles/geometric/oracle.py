@@ -34,8 +34,8 @@ from typing import Generic, TypeVar
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
+from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, resize_to, work_scale, work_size
 from reasoner_agent.oracles.geometric.shape import ObjectShape, analyse
 from reasoner_agent.oracles.geometric.wording import describe_shape, explain_selection
