@@ -10,7 +10,7 @@ import pytest
 from reasoner_agent.method.config import MethodConfig, refinements_of
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracle_flags import refinements_from
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from reasoner_agent.predict import build_parser
 from shared import codec
 from shared.clients.evaluate import variants

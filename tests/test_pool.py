@@ -10,7 +10,7 @@ import pytest
 from reasoner_agent.agent import ReasonerAgent, ReasonerConfig
 from reasoner_agent.auction import AuctionBook, attempt_key
 from reasoner_agent.method.config import MethodConfig
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from reasoner_agent.pool import PoolConfig
 from shared import codec
 from shared.errors import ConfigError

@@ -13,7 +13,7 @@ from contextlib import ExitStack, contextmanager
 
 import pytest
 
-from reasoner_agent.oracles.fake_server import FakeLmmServer
+from reasoner_agent.oracles.fakes.server import FakeLmmServer
 from shared.clients.synthetic import SyntheticWorkcell
 from shared.messages import Grasp
 from shared.pool_messages import GraspClaim

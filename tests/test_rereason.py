@@ -20,8 +20,8 @@ from mcap.reader import make_reader
 
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles import make_oracle
-from reasoner_agent.oracles.fake_replies import target_responder
-from reasoner_agent.oracles.fake_server import FakeLmmServer
+from reasoner_agent.oracles.fakes.replies import target_responder
+from reasoner_agent.oracles.fakes.server import FakeLmmServer
 from shared import codec
 from shared.cli import main as cli_main
 from shared.images import decode_depth_m, decode_rgb
