@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     # The application is a client (shared.clients.rereason); its entry point is the reasoner's, which runs the method
     # in process: dispatched by name, so shared imports no agent.
     "rereason": ("reasoner_agent.rereason", "run the method again on recorded frames, compare the grasps"),
+    "view": ("shared.clients.view_cli", "serve the cell live to Foxglove over its WebSocket protocol"),
 }
 
 

@@ -71,10 +71,7 @@ def what_was_decided(g: Grasp) -> tuple:
 
 def protobuf_decoder(schema):
     """A decoder built from the file's own FileDescriptorSet: what any protobuf reader does."""
-    descriptor_pb2 = pytest.importorskip("google.protobuf.descriptor_pb2")
-    from google.protobuf import descriptor_pool, message_factory
+    pytest.importorskip("google.protobuf.descriptor_pb2")
+    from tests.helpers.foxglove_client import protobuf_decoder as from_descriptor_set
 
-    pool = descriptor_pool.DescriptorPool()
-    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
-        pool.Add(file)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString
+    return from_descriptor_set(schema.name, schema.data)
