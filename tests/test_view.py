@@ -17,13 +17,14 @@ import pytest
 import zenoh
 
 from shared import codec
+from shared.clients.launcher import free_port
 from shared.clients.view import View, ViewConfig
 from shared.clients.view_cli import main as view_main
 from shared.keys import Keys
 from shared.messages import ArmCommand, ArmState, Header, Image, Pose, RgbdFrame, replace
 from shared.session import ZenohSettings, open_session
-from tests.conftest import REPO, agent_env, free_port
 from tests.helpers.foxglove_client import FoxgloveClient
+from tests.helpers.processes import REPO, agent_env
 from tests.helpers.samples import INTR, POSE, all_messages, rgbd_frame
 
 KEYS = Keys()
