@@ -66,13 +66,8 @@ def test_method_and_planner_import_no_zenoh():
     assert [str(f.relative_to(REPO)) for f in py_files(*PURE) if "zenoh" in imports(f)] == []
 
 
-# The one boundary where a client runs an agent's method in process: re-reasoning.
-REREASON_SEAM = {"reasoner_agent/rereason.py", "reasoner_agent/in_process.py"}
-
-
-def test_nothing_but_the_command_line_and_the_rereason_seam_imports_the_clients():
-    contract = [f for f in py_files("shared", *AGENTS) if "clients" not in f.relative_to(REPO).parts
-                and str(f.relative_to(REPO)) not in REREASON_SEAM]
+def test_nothing_but_the_command_line_imports_the_clients():
+    contract = [f for f in py_files("shared", *AGENTS) if "clients" not in f.relative_to(REPO).parts]
     assert importing(contract, "shared.clients") == {}
 
 
