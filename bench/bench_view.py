@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 import zenoh  # noqa: E402
 
 from shared import codec  # noqa: E402
-from shared.cell.launcher import free_port  # noqa: E402
+from shared.clients.launcher import free_port  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.messages import Header, Image, Intrinsics, Pose, RgbdFrame  # noqa: E402
 from shared.session import ZenohSettings, open_session  # noqa: E402
