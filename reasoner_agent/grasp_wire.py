@@ -8,9 +8,9 @@ MuJoCo camera frame: p_mj = diag(1, −1, −1) · p_cv, p_world = R · p_mj + t
 
 from __future__ import annotations
 
-from reasoner_agent.method.result import GraspResult, PickRecord
-from shared.annotations import camera_to_world
+from reasoner_agent.method.result import GraspResult, SelectionRecord
 from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose, RgbdFrame, Vec3
+from shared.projection import camera_to_world
 
 _NO_INTRINSICS = Intrinsics(fx=1.0, fy=1.0, cx=0.0, cy=0.0)
 
@@ -44,7 +44,7 @@ def grasp_message(result: GraspResult, frame: RgbdFrame, *, request_id: str, seq
         depth_m=float(result.depth_m) if has_point else 0.0,
         p_camera=_triple(result.p_camera) if has_point else (0.0, 0.0, 0.0),
         p_world=p_world_from_camera(result.p_camera, frame.T_world_camera) if has_point else (0.0, 0.0, 0.0),
-        picks=result.wire_picks(), scene_context=result.scene_context, stopped_early=result.stopped_early,
+        picks=result.wire_selections(), scene_context=result.scene_context, stopped_early=result.stopped_early,
         queries=result.queries, skipped_picks=result.skipped_picks,
         timings_s={**{k: float(v) for k, v in result.timings_s.items()}, **timings_s},
         oracle=result.oracle, model=result.model, method=result.method, refinements=list(result.refinements),
@@ -74,7 +74,7 @@ def result_from_grasp(grasp: Grasp, *, r_ee_m: float) -> GraspResult:
     for ``r_ee_m``; per-pick wait times are not on the wire either."""
     k = grasp.frame.intrinsics
     ok = grasp.status == "ok"
-    picks = tuple(PickRecord(index=i, round=p.round, grid=tuple(p.grid), cell=None if p.cell < 0 else p.cell,
+    picks = tuple(SelectionRecord(index=i, round=p.round, grid=tuple(p.grid), cell=None if p.cell < 0 else p.cell,
                              polygon=tuple(map(tuple, p.polygon)), explanation=p.explanation, skipped=p.skipped,
                              reason=p.reason) for i, p in enumerate(grasp.picks))
     return GraspResult(

@@ -28,7 +28,7 @@ from shared.errors import SchemaError
 from shared.images import decode_rgb
 from shared.messages import Grasp, GraspOptions, RgbdFrame, SimModel, SimState, replace
 
-# What the client reaches by name (shared.cell.rereason.method): KEY_HELP goes into its --help.
+# What the client reaches by name (shared.clients.rereason.method): KEY_HELP goes into its --help.
 __all__ = ["KEY_HELP", "InProcessReasoner", "add_arguments", "from_args"]
 OVERLAY_QUALITY = 85
 

@@ -27,10 +27,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("shared.recording.cli:replay_main", "replay an MCAP log onto the bus"),
     "mcap": ("shared.recording.cli:mcap_main", "MCAP tools: info, recover, export"),
     "predict": ("reasoner_agent.predict", "run ORACLE-Grasp on image files"),
-    "command": ("shared.cell.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
-    "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
-    "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
-    "rereason": ("shared.cell.rereason.run", "run the method again on recorded frames, compare the grasps"),
+    "command": ("shared.clients.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
+    "demo": ("shared.clients.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
+    "eval": ("shared.clients.evaluate", "reproduce the paper's tables on the simulated object library"),
+    "rereason": ("shared.clients.rereason.run", "run the method again on recorded frames, compare the grasps"),
     "view": ("shared.clients.view_cli", "serve the cell live to Foxglove over its WebSocket protocol"),
 }
 

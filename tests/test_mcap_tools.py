@@ -17,6 +17,7 @@ from shared.images import encode_depth, encode_rgb
 from shared.messages import ArmCommand, ArmState, Header, Pose, SimState, replace
 from shared.recording.cli import mcap_main
 from shared.recording.writer import RecordingWriter, WriterConfig
+from tests.helpers.recording import protobuf_decoder
 from tests.helpers.samples import INTR, POSE, all_messages, rgbd_frame
 
 S = 1_000_000_000
@@ -102,14 +103,6 @@ def test_writer_refuses_to_overwrite(tmp_path):
 
 
 # --------------------------------------------------------------------------- export
-
-
-def protobuf_decoder(schema):
-    """A decoder built from the file's own FileDescriptorSet: what any protobuf reader does."""
-    pytest.importorskip("google.protobuf.descriptor_pb2")
-    from tests.helpers.foxglove_client import protobuf_decoder as from_descriptor_set
-
-    return from_descriptor_set(schema.name, schema.data)
 
 
 def test_export_writes_foxglove_schemas_that_decode(tmp_path, capsys):

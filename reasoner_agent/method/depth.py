@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.annotations import pixel_to_camera
 from shared.messages import Intrinsics
+from shared.projection import pixel_to_camera
 
 
 @dataclass(frozen=True, kw_only=True)

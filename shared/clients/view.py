@@ -25,12 +25,12 @@ import foxglove
 import zenoh
 
 from shared import codec
+from shared.clients.mailbox import BusSample, Mailbox
 from shared.errors import ConfigError
 from shared.foxglove_bridge.channels import Channels
 from shared.foxglove_bridge.topics import ConvertStats, sample_outputs
 from shared.keys import Keys
 from shared.messages import RgbdFrame, SimModel, SimState, Trajectory
-from shared.clients.mailbox import BusSample, Mailbox
 from shared.recording.filters import FirstMatch, KeyFilter, without_covered
 
 log = logging.getLogger("oracle.view")

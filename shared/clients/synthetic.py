@@ -1,9 +1,9 @@
 """A lightweight cell for the pool's benchmark and tests: a synthetic camera and a grasp requester, no arm.
 
-Each :class:`SyntheticCell` is one camera name: before each request it puts
+Each :class:`SyntheticWorkcell` (a workcell with no arm) is one camera name: before each request it puts
 one frame of a drawn scene (an elongated part on a table, with metric depth)
 and then asks for a grasp on it (``not_before`` = that frame's stamp), through
-:meth:`~shared.cell.client.CellClient.request_grasp`, which asks again when the
+:meth:`~shared.clients.client.WorkcellClient.request_grasp`, which asks again when the
 serving reasoner goes. Many cells share one process and one session: they
 cost the bus and the reasoners what real cells cost (a frame and a request per
 pick), and the machine almost nothing.
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from shared.cell.client import CellClient
+from shared.clients.client import WorkcellClient
 from shared.images import encode_depth, encode_rgb
 from shared.messages import Grasp, Header, Intrinsics, Pose, RgbdFrame
 
@@ -45,12 +45,12 @@ class Answer:
     latency_s: float  # request put to grasp received
 
 
-class SyntheticCell:
+class SyntheticWorkcell:
     """One camera and its requester on the runtime ``rt`` (shared by many cells)."""
 
     def __init__(self, rt, *, camera: str, size: tuple[int, int] = (320, 240)) -> None:
         self.rt, self.camera, self.size = rt, camera, size
-        self.client = CellClient(rt, camera=camera, world=camera)
+        self.client = WorkcellClient(rt, camera=camera, world=camera)
         self._seq = 0
 
     def ask(self, *, timeout_s: float = 120.0, request_id: str = "") -> Answer:
