@@ -13,7 +13,8 @@ import zenoh
 
 from shared.keys import Keys
 from shared.session import ZenohSettings, open_session
-from tests.conftest import REPO, free_port
+from shared.clients.launcher import free_port
+from tests.helpers.processes import REPO
 from tests.helpers.inbox import Inbox
 
 KEYS = Keys()

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 from tests.test_acl import make_pki
 
 TAG = f"og{os.getpid() % 100000}"

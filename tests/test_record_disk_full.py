@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from shared.session import ZenohSettings, open_session
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 DISK_BYTES = 6 * 1024 * 1024
 

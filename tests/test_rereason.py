@@ -20,17 +20,17 @@ from mcap.reader import make_reader
 
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles import make_oracle
-from reasoner_agent.oracles.fake_replies import target_responder
-from reasoner_agent.oracles.fake_server import FakeLmmServer
+from reasoner_agent.oracles.fakes.replies import target_responder
+from reasoner_agent.oracles.fakes.server import FakeLmmServer
 from shared import codec
-from shared.cell.launcher import free_port
 from shared.cli import main as cli_main
+from shared.clients.launcher import free_port
 from shared.images import decode_depth_m, decode_rgb
 from shared.messages import Grasp, GraspOptions, GraspRequest, RgbdFrame, replace
 from shared.recording import well_known as wk
 from shared.recording.series import group_series
 from shared.recording.writer import RecordingWriter, WriterConfig
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 # An off-centre point of every view: a prompt that misstates the grid (columns and rows
 # swapped) sends the server's answer to another cell, as it would a model's.

@@ -9,7 +9,7 @@ import threading
 import zenoh
 
 from shared.session import CELL_RETRY, AgentRuntime, ZenohSettings, add_zenoh_arguments, build_config, settings_from_args
-from tests.conftest import start_router
+from tests.helpers.processes import start_router
 
 
 def settings_for(argv: list[str]) -> ZenohSettings:

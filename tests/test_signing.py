@@ -11,7 +11,7 @@ import pytest
 from shared import codec
 from shared.messages import ArmCommand, Grasp, Header, replace
 from shared.signing import BadSignature, KeyFileError, Signer, TrustedKeys, load_signer, make_key_pair, sign
-from tests.conftest import REPO
+from tests.helpers.processes import REPO
 from tests.helpers.samples import all_messages
 
 

@@ -25,12 +25,12 @@ import foxglove
 import zenoh
 
 from shared import codec
+from shared.clients.mailbox import BusSample, Mailbox
 from shared.errors import ConfigError
 from shared.foxglove_bridge.channels import Channels
 from shared.foxglove_bridge.topics import ConvertStats, sample_outputs
 from shared.keys import Keys
-from shared.messages import RgbdFrame, SimModel, SimState
-from shared.clients.mailbox import BusSample, Mailbox
+from shared.messages import RgbdFrame, SimModel, SimState, Trajectory
 from shared.recording.filters import FirstMatch, KeyFilter, without_covered
 
 log = logging.getLogger("oracle.view")
@@ -146,16 +146,20 @@ class View:
                 raise ConfigError(f"port {self.config.port} is in use on {self.config.host} (another view?): "
                                   f"choose another --port") from exc
             raise ConfigError(f"cannot serve on {self.config.host}:{self.config.port}: {exc}") from exc
-        if self.config.scene:
-            from shared.foxglove_bridge.scene import SceneDrawer
+        try:
+            if self.config.scene:
+                from shared.foxglove_bridge.scene import SceneDrawer
 
-            self._scene = SceneDrawer()
-        self._worker.start()
-        for index, expr in enumerate(self._exprs):
-            self._subscribers.append(self._session.declare_subscriber(expr, self._callback(index)))
-        if self._scene is not None:
-            # The arm puts its model once per scene: a view started later asks for the current one.
-            self._session.get(self._keys.sim_model(), self._on_model_reply, timeout=5.0)
+                self._scene = SceneDrawer()
+            self._worker.start()
+            for index, expr in enumerate(self._exprs):
+                self._subscribers.append(self._session.declare_subscriber(expr, self._callback(index)))
+            if self._scene is not None:
+                # The arm puts its model once per scene: a view started later asks for the current one.
+                self._session.get(self._keys.sim_model(), self._on_model_reply, timeout=5.0)
+        except BaseException:
+            self.__exit__()  # the server and what was declared go with it
+            raise
         log.info("view on ws://%s:%d, showing %s%s", self.config.host, self.port, ", ".join(self._exprs),
                  f" except {', '.join(self.config.exclude)}" if self.config.exclude else "")
         return self
@@ -210,6 +214,9 @@ class View:
                 return
             outputs = sample_outputs(sample.key, sample.encoding, sample.payload,
                                      receive_time_ns=sample.receive_time_ns, stats=self.stats.converted)
+            if outputs and self._scene is not None and _schema(sample.encoding) == Trajectory.SCHEMA:
+                plan = codec.decode(sample.payload, Trajectory)
+                outputs += self._scene.plan_path(plan, topic=f"/{sample.key}/path")
             self._log(sample, outputs)
         except Exception as exc:  # noqa: BLE001 - one bad sample must not end the view
             self.stats.failed += 1
@@ -240,8 +247,7 @@ class View:
 
     def _feed_scene(self, sample: BusSample) -> bool:
         """Models and states go to the scene; True when the sample was the scene's alone."""
-        parsed = codec.parse_encoding(sample.encoding)
-        if parsed is None or parsed[0] not in (SimModel.SCHEMA, SimState.SCHEMA):
+        if _schema(sample.encoding) not in (SimModel.SCHEMA, SimState.SCHEMA):
             return False
         msg = codec.decode(sample.payload)
         if isinstance(msg, SimModel):
@@ -264,6 +270,10 @@ class View:
                  self.stats.converted.malformed)
 
 
-def _is_image(encoding: str) -> bool:
+def _schema(encoding: str) -> str | None:
     parsed = codec.parse_encoding(encoding)
-    return parsed[0] == RgbdFrame.SCHEMA if parsed else encoding.startswith("image/")
+    return parsed[0] if parsed else None
+
+
+def _is_image(encoding: str) -> bool:
+    return _schema(encoding) == RgbdFrame.SCHEMA or encoding.startswith("image/")

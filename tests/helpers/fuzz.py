@@ -225,15 +225,15 @@ def main() -> int:
 
 def run_cell_fuzz(out: Path, *, seconds_per_key: float, log: Callable[[str], None] = print):
     """Start a whole cell (router, recorder, arm, camera, reasoner), fuzz it, then run one real pick."""
-    from shared.cell.client import CellClient
-    from shared.cell.demo import CellOptions, cell_specs
-    from shared.cell.launcher import AgentDied, Cell
+    from shared.clients.client import WorkcellClient
+    from shared.clients.demo import WorkcellOptions, workcell_specs
+    from shared.clients.launcher import AgentDied, ProcessGroup
     from shared.session import AgentRuntime
 
-    opts = CellOptions(realtime=0.0, log_dir=out / "logs", record=out / "fuzz.mcap", camera_rate_hz=5.0)
-    with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
+    opts = WorkcellOptions(realtime=0.0, log_dir=out / "logs", record=out / "fuzz.mcap", camera_rate_hz=5.0)
+    with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as cell, \
             AgentRuntime(role="fuzzer", settings=cell.settings, handle_signals=False) as rt:
-        client = CellClient(rt, watchdog=cell.check, signer=cell.signer)
+        client = WorkcellClient(rt, watchdog=cell.check, signer=cell.signer)
         client.latest_state(timeout_s=60)
         client.request_grasp(timeout_s=60)  # warm: the camera has rendered and the reasoner has served once
 

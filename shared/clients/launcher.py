@@ -7,7 +7,7 @@ in order, the recorder last), with its log in ``logs/<name>.log``.
 Motion is signed here as on a deployed cell: the cell makes an operator and a
 reasoner key for this run only (in a private temporary folder, removed when
 the cell stops), the arm trusts just those, the reasoner signs with its own,
-and :attr:`Cell.signer` signs the orchestrator's commands.
+and :attr:`ProcessGroup.signer` signs the orchestrator's commands.
 """
 
 from __future__ import annotations
@@ -73,8 +73,9 @@ class _Running:
 
 
 @dataclass
-class Cell:
-    """A router plus agents on loopback. Use as a context manager."""
+class ProcessGroup:
+    """The cell's processes on this machine: a router plus agents on loopback.
+    Use as a context manager."""
 
     specs: list[AgentSpec]
     log_dir: Path
@@ -89,7 +90,7 @@ class Cell:
     def settings(self) -> ZenohSettings:
         return ZenohSettings(mode="client", connect=(self.endpoint,), prefix=self.prefix)
 
-    def __enter__(self) -> "Cell":
+    def __enter__(self) -> "ProcessGroup":
         self.log_dir.mkdir(parents=True, exist_ok=True)
         try:
             self._make_keys()

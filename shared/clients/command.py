@@ -28,8 +28,8 @@ from pathlib import Path
 
 import zenoh
 
-from shared.cell.client import CellClient, StepTimeout
-from shared.cell.object_names import resolve_object
+from shared.clients.client import WorkcellClient, StepTimeout
+from shared.clients.object_names import resolve_object
 from shared.errors import ConfigError
 from shared.keys import Keys
 from shared.logs import setup_logging
@@ -138,7 +138,7 @@ def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> i
         signer = load_signer(req.signing_key) if req.signing_key else None
     except KeyFileError as exc:
         raise ConfigError(str(exc)) from exc
-    client = CellClient(rt, arm=req.arm, world=req.world, camera=req.camera, watchdog=watchdog, signer=signer)
+    client = WorkcellClient(rt, arm=req.arm, world=req.world, camera=req.camera, watchdog=watchdog, signer=signer)
     scene: dict[str, Any] = {}
     if req.command in SCENE_COMMANDS:
         library = client.sim_model(timeout_s=req.arm_timeout_s).library
@@ -149,7 +149,7 @@ def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> i
     return _one_step(client, req, scene, out)
 
 
-def _picks(client: CellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
+def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
     base = new_request_id()
     command = "auto" if req.resets else "pick"
     extra = {**scene, "count": req.count} if command == "auto" else {}
@@ -170,7 +170,7 @@ def _picks(client: CellClient, req: CommandRequest, scene: dict[str, Any], out: 
     return EXIT_OK if all_ok else EXIT_FAILED
 
 
-def _one_step(client: CellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
+def _one_step(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
     rid = new_request_id()
     cmd = client.command(req.command, request_id=rid, camera=req.camera, **scene)
     if not req.wait:

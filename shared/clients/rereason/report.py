@@ -10,8 +10,8 @@ from typing import Any
 
 import cv2
 
-from shared.cell.report import figure_sheet
-from shared.cell.rereason.compare import Row, Side
+from shared.clients.report import figure_sheet
+from shared.clients.rereason.compare import Row, Side
 
 
 def _plain(value: Any) -> Any:
