@@ -244,10 +244,12 @@ class AgentRuntime:
         """Log each session with a router or peer lost and (re)gained: what an operator needs after a link
         or router outage (samples sent meanwhile are lost; declarations come back by themselves)."""
         peer = f"{event.transport.whatami} {event.transport.zid}"
-        if event.kind == zenoh.SampleKind.DELETE:
-            self.log.warning("%s %s: lost the session with %s; reconnecting", self.role, self.ident, peer)
-        else:
+        if event.kind != zenoh.SampleKind.DELETE:
             self.log.info("%s %s: session with %s up", self.role, self.ident, peer)
+        elif str(event.transport.whatami) == "client":  # a router sees its clients come and go: no alarm
+            self.log.info("%s %s: %s left", self.role, self.ident, peer)
+        else:
+            self.log.warning("%s %s: lost the session with %s; reconnecting", self.role, self.ident, peer)
 
     def _install_signals(self) -> None:
         if not self._handle_signals or threading.current_thread() is not threading.main_thread():

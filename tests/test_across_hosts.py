@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from tests.helpers.processes import REPO, agent_env
-from tests.test_acl import make_pki
+from tests.helpers.secured import make_pki
 
 TAG = f"og{os.getpid() % 100000}"
 HOSTS = {"robot": 1, "gpu": 2, "op": 3}  # subnet 10.77.N.0/24: the router is .1, the host .2

@@ -36,6 +36,7 @@ from shared.messages import (
     ArmCommand, ArmState, Grasp, GraspRequest, Header, PickResult, Pose, SimModel, SimState, Trajectory,
 )
 from shared.session import AgentRuntime
+from tests.helpers.fuzz import body_of
 from tests.helpers.inbox import Inbox
 from tests.helpers.mesh_panda import write_mesh_panda
 
@@ -429,3 +430,48 @@ def test_cli_asks_for_keys_or_unsigned(capsys) -> None:
 
     assert main([]) == 2
     assert "--command-key" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- hostile input
+
+
+def test_the_arm_goes_on_after_hostile_commands_and_grasps(bus, client_session) -> None:
+    agent, reasoner, results, _states, trajectories = bus
+    client_session.put(KEYS.arm_command(ARM), body_of(ArmCommand(header=Header.now(), command="pick"), camera=""))
+    command(client_session, "pick", request_id="h1", camera="overhead")
+    _, request, _ = reasoner.requests.get(timeout_s=30)
+    for angle in (float("nan"), float("inf"), 1e308):
+        client_session.put(KEYS.grasp("overhead"), body_of(reasoner.grasp_for(request), angle_rad=angle))
+    assert result_for(results, "h1").status == "timeout"  # none of them was taken for an answer
+    assert agent._thread.is_alive() and agent.rt.malformed.total() >= 4
+    with pytest.raises(Exception):
+        trajectories.get(timeout_s=0.5)  # and none moved the arm
+
+
+def test_a_command_that_fails_is_answered_and_the_arm_goes_on(bus, client_session, monkeypatch) -> None:
+    agent, reasoner, results, _states, _traj = bus
+
+    def broken(cmd, halted):
+        raise np.linalg.LinAlgError("SVD did not converge")
+
+    monkeypatch.setattr(agent.cycle, "pick", broken)
+    command(client_session, "pick", request_id="boom", camera="overhead")
+    result = result_for(results, "boom")
+    assert result.status == "error" and "SVD did not converge" in result.reason
+    monkeypatch.undo()
+    command(client_session, "reset", object_name="mug", seed=2)
+    command(client_session, "pick", request_id="after", camera="overhead")
+    _, request, _ = reasoner.requests.get(timeout_s=30)
+    client_session.put(KEYS.grasp("overhead"), codec.encode(reasoner.grasp_for(request)))
+    assert result_for(results, "after").status in ("succeeded", "failed")
+    assert agent.failed is None
+
+
+def test_a_fatal_sim_error_is_kept_for_a_non_zero_exit(client_settings, client_session) -> None:
+    with agent_bus(client_settings, client_session) as (agent, *_):
+        def broken(_mode):
+            raise RuntimeError("the sim broke")
+
+        agent.idle_tick = broken
+        assert agent.rt.stop.wait(10)
+        assert isinstance(agent.failed, RuntimeError)

@@ -15,7 +15,7 @@ from shared.errors import ConfigError
 from shared.session import ZenohSettings, build_config, open_session
 from tests.helpers.inbox import Inbox
 from tests.helpers.processes import REPO
-from tests.test_acl import KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router
+from tests.helpers.secured import KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router
 
 CONFIGS = sorted(p for p in (REPO / "deploy").glob("*.json5") if p.name != "acl.json5")
 

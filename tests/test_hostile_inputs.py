@@ -5,6 +5,8 @@
   ``angle_rad=1e308`` was executed;
 - frames under ever new camera names grew a ring each; the recorder's queue had no bound;
 - a failing command ended the arm with exit code 0.
+
+The bus cases live with their agent's tests (test_arm_agent.py, test_reasoner_agent.py).
 """
 
 from __future__ import annotations
@@ -12,26 +14,16 @@ from __future__ import annotations
 import threading
 
 import msgpack
-import numpy as np
 import pytest
 
 from reasoner_agent.frames import MAX_CAMERAS, FrameStore
 from shared import codec
 from shared.errors import SchemaError
-from shared.messages import ArmCommand, Grasp, GraspRequest, Header, PickResult
+from shared.messages import ArmCommand, Grasp, GraspRequest, Header
 from shared.recording.recorder import Recorder, RecorderConfig
-from tests.helpers.fuzz import a_grasp, small_frame
-from tests.helpers.inbox import Inbox
+from tests.helpers.fuzz import a_grasp, body_of, small_frame
 from tests.helpers.samples import all_messages
-from tests.test_arm_agent import ARM, KEYS, agent_bus, bus, command, result_for  # noqa: F401 - bus is a fixture
-from tests.test_reasoner_agent import deliver_frame, frame_msg, put, request_msg, running_agent
-from reasoner_agent.oracles.scripted import ScriptedOracle
 
-
-def body_of(msg, **changes) -> bytes:
-    body = msgpack.unpackb(codec.encode(msg), raw=False)
-    body.update(changes)
-    return msgpack.packb(body, use_bin_type=True)
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf"), 1e308, 2.0])
@@ -55,7 +47,7 @@ def test_every_float_field_refuses_non_finite_numbers() -> None:
 
 @pytest.mark.parametrize("cls, field", [(GraspRequest, "camera"), (ArmCommand, "camera"), (Grasp, "frame.camera")])
 def test_empty_names_are_schema_errors(cls, field) -> None:
-    msg = {GraspRequest: request_msg("r"), ArmCommand: ArmCommand(header=Header(), command="pick"),
+    msg = {GraspRequest: GraspRequest(header=Header(), request_id="r", camera="overhead"), ArmCommand: ArmCommand(header=Header(), command="pick"),
            Grasp: a_grasp("r")}[cls]
     body = msgpack.unpackb(codec.encode(msg), raw=False)
     if field == "frame.camera":
@@ -64,59 +56,6 @@ def test_empty_names_are_schema_errors(cls, field) -> None:
         body[field] = ""
     with pytest.raises(SchemaError, match=field.split(".")[-1]):
         codec.decode(msgpack.packb(body, use_bin_type=True), cls)
-
-
-def test_the_reasoner_serves_on_after_a_request_with_no_camera(client_settings, client_session) -> None:
-    grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
-    with running_agent(client_settings, ScriptedOracle.aiming_at([(300.0, 200.0)])) as agent:
-        deliver_frame(client_session, agent, frame_msg())
-        client_session.put(KEYS.request("overhead"), body_of(request_msg("bad"), camera=""))
-        put(client_session, KEYS.request("overhead"), request_msg("good"))
-        _, grasp, _ = grasps.wait_for(lambda k, g, _: g.request_id == "good", timeout_s=20)
-        assert all(w.is_alive() for w in agent._workers) and agent.rt.malformed.total() == 1
-    assert grasp.status == "ok"
-
-
-def test_the_arm_goes_on_after_hostile_commands_and_grasps(bus, client_session) -> None:
-    agent, reasoner, results, _states, trajectories = bus
-    client_session.put(KEYS.arm_command(ARM), body_of(ArmCommand(header=Header.now(), command="pick"), camera=""))
-    command(client_session, "pick", request_id="h1", camera="overhead")
-    _, request, _ = reasoner.requests.get(timeout_s=30)
-    for angle in (float("nan"), float("inf"), 1e308):
-        client_session.put(KEYS.grasp("overhead"), body_of(reasoner.grasp_for(request), angle_rad=angle))
-    assert result_for(results, "h1").status == "timeout"  # none of them was taken for an answer
-    assert agent._thread.is_alive() and agent.rt.malformed.total() >= 4
-    with pytest.raises(Exception):
-        trajectories.get(timeout_s=0.5)  # and none moved the arm
-
-
-def test_a_command_that_fails_is_answered_and_the_arm_goes_on(bus, client_session, monkeypatch) -> None:
-    agent, reasoner, results, _states, _traj = bus
-
-    def broken(cmd, halted):
-        raise np.linalg.LinAlgError("SVD did not converge")
-
-    monkeypatch.setattr(agent.cycle, "pick", broken)
-    command(client_session, "pick", request_id="boom", camera="overhead")
-    result = result_for(results, "boom")
-    assert result.status == "error" and "SVD did not converge" in result.reason
-    monkeypatch.undo()
-    command(client_session, "reset", object_name="mug", seed=2)
-    command(client_session, "pick", request_id="after", camera="overhead")
-    _, request, _ = reasoner.requests.get(timeout_s=30)
-    client_session.put(KEYS.grasp("overhead"), codec.encode(reasoner.grasp_for(request)))
-    assert result_for(results, "after").status in ("succeeded", "failed")
-    assert agent.failed is None
-
-
-def test_a_fatal_sim_error_is_kept_for_a_non_zero_exit(client_settings, client_session) -> None:
-    with agent_bus(client_settings, client_session) as (agent, *_):
-        def broken(_mode):
-            raise RuntimeError("the sim broke")
-
-        agent.idle_tick = broken
-        assert agent.rt.stop.wait(10)
-        assert isinstance(agent.failed, RuntimeError)
 
 
 def test_frame_rings_are_bounded_in_number_too() -> None:

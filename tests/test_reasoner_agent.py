@@ -26,6 +26,7 @@ from shared.images import encode_depth, encode_rgb
 from shared.keys import Keys
 from shared.messages import Grasp, GraspOptions, GraspRequest, Header, Intrinsics, Pose, RgbdFrame
 from shared.session import AgentRuntime
+from tests.helpers.fuzz import body_of
 from tests.helpers.inbox import Inbox
 from tests.helpers.processes import REPO, agent_env
 
@@ -439,3 +440,14 @@ def test_requests_beyond_max_pending_are_answered_busy(client_settings, client_s
     assert set(got) == set(ids) and got["b0"].status == "ok"
     busy = [g for g in got.values() if g.status == "failed"]
     assert len(busy) == dropped >= 1 and all("busy" in g.error and "max_pending" in g.error for g in busy)
+
+
+def test_the_reasoner_serves_on_after_a_request_with_no_camera(client_settings, client_session) -> None:
+    grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
+    with running_agent(client_settings, ScriptedOracle.aiming_at([(300.0, 200.0)])) as agent:
+        deliver_frame(client_session, agent, frame_msg())
+        client_session.put(KEYS.request("overhead"), body_of(request_msg("bad"), camera=""))
+        put(client_session, KEYS.request("overhead"), request_msg("good"))
+        _, grasp, _ = grasps.wait_for(lambda k, g, _: g.request_id == "good", timeout_s=20)
+        assert all(w.is_alive() for w in agent._workers) and agent.rt.malformed.total() == 1
+    assert grasp.status == "ok"

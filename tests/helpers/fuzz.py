@@ -53,6 +53,13 @@ def rss_mb(pid: int) -> float:
     return 0.0
 
 
+def body_of(msg, **changes) -> bytes:
+    """``msg`` encoded with some fields replaced, as a hostile sender would send it."""
+    body = msgpack.unpackb(codec.encode(msg), raw=False)
+    body.update(changes)
+    return msgpack.packb(body, use_bin_type=True)
+
+
 def mutations(valid: bytes, rng: random.Random) -> Iterator[bytes]:
     """Byte-level damage to one valid payload."""
     yield rng.randbytes(rng.randint(0, 64))
