@@ -9,13 +9,14 @@ from arm_agent.agent import ArmAgent, ArmConfig
 from arm_agent.cell import CellConfig
 from arm_agent.objects import object_names
 from arm_agent.world import robot_mjcf_path
-from shared.errors import ConfigError
+from shared.cli_parser import CliParser
+from shared.errors import ConfigError, Stopped
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = CliParser(
         prog="oracle-grasp arm",
         description="Own the simulated cell (Franka Panda, table, one object), publish its state, and pick "
                     "objects: on a 'pick' command the arm asks the reasoner for a grasp, checks it, plans it "
@@ -38,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
     g.add_argument("--grasp-timeout-s", type=float, default=60.0, metavar="S",
                    help="how long a pick waits for a grasp before it ends with 'timeout' (default: 60)")
+    parser.add_argument("--list-objects", action="store_true",
+                        help="print the object library, one name a line, and exit (for clients checking names)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
     return parser
 
@@ -60,14 +63,19 @@ def config_from_args(args: argparse.Namespace) -> ArmConfig:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.list_objects:
+        print("\n".join(object_names()))
+        return 0
     setup_logging(args.verbose)
     try:
         settings = settings_from_args(args)
         config = config_from_args(args)
         with AgentRuntime(role="arm", ident=config.arm, settings=settings) as rt:
             ArmAgent(rt, config).run()
+    except Stopped:
+        return 0  # stopped before it was up: the log says so, like any stop
     except ConfigError as exc:
-        print(f"oracle-grasp arm: {exc}", file=sys.stderr)
+        print(f"oracle-grasp arm: error: {exc}", file=sys.stderr)
         return 2
     return 0
 

@@ -7,7 +7,8 @@ import sys
 
 from camera_agent.encoding import DEPTH_CHOICES, EncodingConfig
 from camera_agent.errors import CameraError
-from shared.errors import OracleGraspError
+from shared.cli_parser import CliParser
+from shared.errors import OracleGraspError, Stopped
 from shared.images import DEFAULT_JPEG_QUALITY, DEFAULT_PNG_LEVEL, RGB_ENCODINGS
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
@@ -24,7 +25,7 @@ files: NAME.png|jpg + NAME_depth.png (16-bit mm) or NAME_depth.npy (float m)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oracle-grasp camera", description="Publish RGB-D frames from a MuJoCo world or from files.",
+    p = CliParser(prog="oracle-grasp camera", description="Publish RGB-D frames from a MuJoCo world or from files.",
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--source", choices=("mujoco", "files"), default="mujoco",
                    help="render the world's SimState stream (default) or read files")
@@ -75,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unexpected PATH {args.path!r} with --source mujoco (did you mean --source files or --scene?)")
     try:
         return _run(args)
+    except Stopped:
+        return 0  # stopped before it was up: the log says so, like any stop
     except (OracleGraspError, ValueError) as exc:
         print(f"oracle-grasp camera: error: {exc}", file=sys.stderr)
         return 2

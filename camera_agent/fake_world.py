@@ -16,7 +16,6 @@ of side ``2 * BOX_HALF`` centred at (BOX_X, BOX_Y), cameras ``overhead``
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
@@ -24,6 +23,7 @@ import numpy as np
 import zenoh
 
 from shared import codec
+from shared.cli_parser import CliParser
 from shared.logs import setup_logging
 from shared.messages import Header, SimModel, SimState
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
@@ -89,7 +89,7 @@ def serve(rt: AgentRuntime, *, world: str, rate_hz: float, speed_m_s: float, lif
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m camera_agent.fake_world", description=__doc__.split("\n\n")[0])
+    parser = CliParser(prog="python -m camera_agent.fake_world", description=__doc__.split("\n\n")[0])
     parser.add_argument("--world", default="cell", help="world name in the keys (default: cell)")
     parser.add_argument("--rate", type=float, default=30.0, help="SimState rate in Hz (default: 30)")
     parser.add_argument("--speed", type=float, default=0.1, help="box lift speed in m/s (default: 0.1)")

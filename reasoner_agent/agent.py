@@ -19,6 +19,7 @@ oracle that cannot answer, all give a ``status="failed"`` Grasp whose
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -45,6 +46,18 @@ from shared.messages import Grasp, GraspRequest, RgbdFrame
 OVERLAY_ENCODING = "image/jpeg"
 # What a job makes: the Grasp, and the image and result its overlay is drawn from (None: no overlay).
 Outcome = tuple[Grasp, "np.ndarray | None", "GraspResult | None"]
+
+
+def describe_grasp(grasp: Grasp) -> str:
+    """One log phrase for an ``ok`` grasp, naming its pixel as the Grasp and the demo do (the grasp pixel;
+    the refined one, where depth refinement moved it, comes second)."""
+    u, v = grasp.pixel
+    ru, rv = grasp.refined_pixel
+    refined = f", refined ({ru:.0f}, {rv:.0f}) at {grasp.depth_m:.3f} m" if grasp.depth_m > 0 else ""
+    early = "stopped early" if grasp.stopped_early else "no early stop"
+    where = f"{grasp.frame.camera} frame {grasp.frame.header.seq}"
+    return (f"grasp {grasp.request_id!r} on {where}: pixel ({u:.0f}, {v:.0f}) {math.degrees(grasp.angle_rad):+.0f}°{refined}, {grasp.queries} queries ({grasp.skipped_picks} "
+            f"skipped), {early}, {grasp.timings_s.get('total', 0.0):.2f} s")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -283,10 +296,7 @@ class ReasonerAgent:
             self._latest[cam] = (key, payload)
         self.rt.put_bytes(key, payload, codec.zenoh_encoding(grasp))
         if grasp.status == "ok":
-            self.log.info("reasoner: grasp %r on %s frame %d: pixel (%.0f, %.0f), %d queries (%d skipped), "
-                          "%s, %.2f s", grasp.request_id, cam, grasp.frame.header.seq, *grasp.refined_pixel,
-                          grasp.queries, grasp.skipped_picks, "stopped early" if grasp.stopped_early else "no early stop",
-                          grasp.timings_s.get("total", 0.0))
+            self.log.info("reasoner: %s", describe_grasp(grasp))
         else:
             self.log.warning("reasoner: failed grasp %r on %s: %s", grasp.request_id, cam, grasp.error)
         if self.config.overlay and rgb is not None and result is not None:

@@ -6,7 +6,8 @@ import argparse
 import sys
 
 from reasoner_agent.oracle_flags import KEY_HELP, add_oracle_arguments, add_schedule_arguments, oracle_options
-from shared.errors import OracleGraspError
+from shared.cli_parser import CliParser
+from shared.errors import OracleGraspError, Stopped
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
 
@@ -26,7 +27,7 @@ keys: frames oracle/camera/*/rgbd, requests oracle/request/*, grasps oracle/gras
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="Answer grasp requests with ORACLE-Grasp over Zenoh.",
+    p = CliParser(prog=PROG, description="Answer grasp requests with ORACLE-Grasp over Zenoh.",
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_oracle_arguments(p)
     m = p.add_argument_group("method and serving")
@@ -48,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(args.verbose)
     try:
         return _run(args)
+    except Stopped:
+        return 0  # stopped before it was up: the log says so, like any stop
     except OracleGraspError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

@@ -70,6 +70,9 @@ def oracle_options(args: argparse.Namespace) -> dict:
         if args.oracle != "scripted":
             raise ConfigError("--script is for --oracle scripted")
         opts["script"] = args.script
+    elif args.oracle == "scripted" and "answers" not in opts:
+        raise ConfigError("--oracle scripted needs --script RUN.json (the --json output of an earlier run, "
+                          'or {"picks": [{"cell": 4}, ...]})')
     for field in _HTTP_FLAGS:
         if getattr(args, field):
             if args.oracle not in HTTP_ORACLES:

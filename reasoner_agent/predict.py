@@ -11,6 +11,7 @@ import argparse
 import json
 import logging
 import sys
+from pathlib import Path
 
 import cv2
 
@@ -22,6 +23,7 @@ from reasoner_agent.oracles import make_oracle
 from reasoner_agent.oracles.base import OracleError
 from reasoner_agent.overlay import render_overlay
 from reasoner_agent.prompts import load_prompts
+from shared.cli_parser import CliParser
 from shared.errors import ConfigError
 from shared.image_files import check_same_size, load_depth, load_intrinsics, load_rgb
 from shared.messages import GraspOptions
@@ -36,13 +38,8 @@ where RUN.json is the --json output of an earlier run.
 """ + KEY_HELP
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, not the whole usage
-        self.exit(2, f"{self.prog}: {message} (see --help)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Predict a grasp on an RGB(-D) image with ORACLE-Grasp.",
+    p = CliParser(prog=PROG, description="Predict a grasp on an RGB(-D) image with ORACLE-Grasp.",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     io = p.add_argument_group("inputs and outputs")
     io.add_argument("--rgb", required=True, metavar="IMAGE", help="RGB image (PNG or JPEG)")
@@ -102,7 +99,24 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
+OVERLAY_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def _check_outputs(args) -> None:
+    """Refuse what would fail after the method ran (its work would be lost)."""
+    if args.oracle == "annotation":
+        raise ConfigError("--oracle annotation answers from a simulated scene's grasp annotations, which image "
+                          "files lack: use --oracle geometric, scripted or an LMM (openai, ollama)")
+    if args.overlay:
+        overlay = Path(args.overlay)
+        if overlay.suffix.lower() not in OVERLAY_SUFFIXES:
+            raise ConfigError(f"--overlay {args.overlay}: expected a file name ending in {', '.join(OVERLAY_SUFFIXES)}")
+        if not overlay.parent.is_dir():
+            raise ConfigError(f"--overlay {args.overlay}: the folder {overlay.parent} does not exist")
+
+
 def _load_inputs(args) -> dict:
+    _check_outputs(args)
     rgb = load_rgb(args.rgb)
     depth = intrinsics = None
     if args.depth:

@@ -2,7 +2,8 @@
 
     OracleGraspError
      ├── SchemaError      a payload does not match its message schema
-     └── ConfigError      a flag, a config file or an option is invalid
+     ├── ConfigError      a flag, a config file or an option is invalid
+     └── Stopped          a stop came before the agent was up (e.g. while waiting for its router)
 """
 
 from __future__ import annotations
@@ -32,3 +33,7 @@ class SchemaError(OracleGraspError):
 
 class ConfigError(OracleGraspError):
     """A flag, a config file or a method option is invalid."""
+
+
+class Stopped(OracleGraspError):
+    """A stop (Ctrl-C, SIGTERM) came before the agent was up: not a failure, the agent exits 0."""

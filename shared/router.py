@@ -7,8 +7,10 @@ liveliness between them.
 from __future__ import annotations
 
 import argparse
+import sys
 
-from shared.errors import ConfigError
+from shared.cli_parser import CliParser
+from shared.errors import ConfigError, Stopped
 from shared.keys import DEFAULT_PREFIX
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, ZenohSettings
@@ -17,7 +19,7 @@ DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = CliParser(
         prog="oracle-grasp router",
         description="Run a Zenoh router for the cell. Agents join with --mode client --connect tcp/HOST:7447.",
     )
@@ -42,7 +44,9 @@ def main(argv: list[str] | None = None) -> int:
             rt.log.info("router listening on %s", ", ".join(listen) or "(from config)")
             print(f"router ready: {' '.join(listen)}", flush=True)
             rt.wait()
+    except Stopped:
+        return 0
     except ConfigError as exc:
-        print(f"oracle-grasp router: error: {exc}", flush=True)
+        print(f"oracle-grasp router: error: {exc}", file=sys.stderr, flush=True)
         return 2
     return 0

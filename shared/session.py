@@ -14,6 +14,7 @@ import argparse
 import json
 import logging
 import os
+import re
 import signal
 import socket
 import threading
@@ -24,7 +25,7 @@ from typing import Any, Callable, TypeVar
 import zenoh
 
 from shared import codec
-from shared.errors import ConfigError
+from shared.errors import ConfigError, Stopped
 from shared.keys import DEFAULT_PREFIX, Keys
 from shared.malformed import MalformedCounter
 
@@ -51,10 +52,10 @@ class ZenohSettings:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ConfigError(f"--mode {self.mode!r}: expected one of {list(MODES)}")
-        for ep in (*self.connect, *self.listen):
-            proto, sep, addr = ep.partition("/")
-            if not sep or not proto or not addr:
-                raise ConfigError(f"endpoint {ep!r}: expected PROTO/ADDRESS, e.g. tcp/127.0.0.1:7447")
+        for ep in self.connect:
+            check_endpoint(ep, listen=False)
+        for ep in self.listen:
+            check_endpoint(ep, listen=True)
         if self.mode == "client" and not self.connect and not self.config_file:
             raise ConfigError("--mode client needs --connect ENDPOINT (the router), e.g. --connect tcp/127.0.0.1:7447")
         if self.config_file is not None and not Path(self.config_file).is_file():
@@ -63,6 +64,34 @@ class ZenohSettings:
             Keys(self.prefix)
         except ValueError as exc:  # the agents' CLIs report ConfigError as a usage error, not a traceback
             raise ConfigError(f"--prefix: {exc}") from exc
+
+
+IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+
+def check_endpoint(endpoint: str, *, listen: bool) -> None:
+    """Reject an endpoint Zenoh would only fail on later (a client would wait for it forever)."""
+    proto, sep, addr = endpoint.partition("/")
+    if not sep or not proto or not addr:
+        raise ConfigError(f"endpoint {endpoint!r}: expected PROTO/ADDRESS, e.g. tcp/127.0.0.1:7447")
+    if proto not in IP_PROTOCOLS:
+        return  # unixsock-stream/PATH, serial/..., each with its own address form
+    host, colon, port = re.split(r"[?#]", addr, maxsplit=1)[0].rpartition(":")
+    low = 0 if listen else 1
+    if not colon or not host or not port.isdigit() or not low <= int(port) <= 65535:
+        raise ConfigError(f"endpoint {endpoint!r}: expected {proto}/HOST:PORT with a port in {low}..65535, "
+                          f"e.g. {proto}/127.0.0.1:7447")
+
+
+def explain_zenoh_error(exc: Exception, settings: ZenohSettings) -> str:
+    """Zenoh's error in the user's terms, without the source paths it carries."""
+    text = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc)).strip()
+    if "Address already in use" in text:
+        busy = [ep for ep in settings.listen if re.search(rf"\b{re.escape(ep.rsplit(':', 1)[-1])}\b", text)]
+        port = busy[0].rsplit(":", 1)[-1] if busy else "the listen port"
+        return f"port {port} is in use (another router?): stop it or --listen on another port"
+    return f"cannot open a Zenoh session ({settings.mode}, connect={list(settings.connect)}, " \
+           f"listen={list(settings.listen)}): {text}"
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -125,12 +154,11 @@ def open_session(settings: ZenohSettings, *, stop: threading.Event | None = None
         except zenoh.ZError as exc:
             attempt += 1
             if settings.mode != "client" or stop is None:
-                raise ConfigError(f"cannot open a Zenoh session ({settings.mode}, connect={list(settings.connect)}, "
-                                  f"listen={list(settings.listen)}): {exc}") from exc
+                raise ConfigError(explain_zenoh_error(exc, settings)) from exc
             if attempt == 1:
                 log.warning("waiting for a router at %s (start one with: oracle-grasp router)", ", ".join(settings.connect))
             if stop.wait(0.1):
-                raise ConfigError(f"stopped while waiting for a router at {', '.join(settings.connect)}") from exc
+                raise Stopped(f"stopped while waiting for a router at {', '.join(settings.connect)}") from exc
 
 
 class AgentRuntime:

@@ -39,7 +39,8 @@ def test_demo_runs_a_pick_records_it_and_summarises(tmp_path):
     pick = summary["results"][0]
     assert pick["object_name"] and pick["status"] in ("succeeded", "failed")
     assert pick["pixel"] is not None and pick["plan_s"] is not None
-    assert "pick 1/1" in err and "cell up" in err
+    assert "pick 1/1" in err and "cell up" in err and "1 picks" not in err and "; 1 pick\n" in err
+    assert " " not in Path(summary["overlays"][0]).name
     assert Path(summary["overlays"][0]).read_bytes()[:2] == b"\xff\xd8"
     with open(summary["record"], "rb") as f:
         summary_record = make_reader(f).get_summary()
@@ -68,3 +69,12 @@ def test_ctrl_c_stops_every_agent(tmp_path):
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=30) == 130
     assert not processes_with(endpoint)
+    summary = json.loads((tmp_path / "summary.json").read_text())  # what was done is kept
+    assert summary["interrupted"] is True and summary["picks"] == len(summary["results"])
+
+
+def test_file_names_need_no_quotes():
+    from shared.cell.demo import file_name_part, plural
+
+    assert file_name_part("frying pan") == "frying-pan" and file_name_part("toothpaste  tube") == "toothpaste-tube"
+    assert (plural(1, "pick"), plural(3, "pick")) == ("1 pick", "3 picks")

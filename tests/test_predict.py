@@ -93,7 +93,9 @@ def closed_port() -> int:
 
 
 @pytest.mark.parametrize("case", ["missing", "size", "intrinsics", "no_intrinsics", "unreachable", "grids",
-                                  "not_an_image", "depth_8bit", "intrinsics_key", "flag_for_another_oracle"])
+                                  "not_an_image", "depth_8bit", "intrinsics_key", "flag_for_another_oracle",
+                                  "overlay_no_suffix", "overlay_bad_suffix", "overlay_no_folder",
+                                  "scripted_without_script", "annotation_on_a_photo"])
 def test_errors_are_one_clear_line(files, case):
     rgb = ["--rgb", str(files["rgb.png"])]
     args, expect = {
@@ -112,9 +114,14 @@ def test_errors_are_one_clear_line(files, case):
         "intrinsics_key": (scripted(files, "--depth", str(files["depth.png"]), "--intrinsics",
                                     str(files["script.json"])), "missing fx, fy, cx, cy"),
         "flag_for_another_oracle": (rgb + ["--api-key", "sk-x"], "--api-key is for --oracle openai or ollama"),
+        "overlay_no_suffix": (scripted(files, "--overlay", str(files["rgb.png"].parent / "out")), "ending in .png"),
+        "overlay_bad_suffix": (scripted(files, "--overlay", "out.xyz"), "ending in .png"),
+        "overlay_no_folder": (scripted(files, "--overlay", "no/such/dir/o.png"), "does not exist"),
+        "scripted_without_script": (rgb + ["--oracle", "scripted"], "needs --script"),
+        "annotation_on_a_photo": (rgb + ["--oracle", "annotation"], "image files lack"),
     }[case]
     out = run(*args)
-    assert out.returncode not in (0, 1), out.stdout
+    assert out.returncode == (3 if case == "unreachable" else 2), out.stdout
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in out.stderr, out.stderr
     assert expect in lines[0] and lines[0].startswith("oracle-grasp predict: ")

@@ -17,7 +17,6 @@ the GRP cell that contains a fixed point of the view.
 
 from __future__ import annotations
 
-import argparse
 import json
 import random
 import signal
@@ -30,6 +29,7 @@ from typing import Any, Callable
 from reasoner_agent.oracles.fake_replies import (
     ERROR_STYLES, ChatRequest, completion_body, error_body, read_request, target_responder,
 )
+from shared.cli_parser import CliParser
 
 CHAT_PATHS = ("/v1/chat/completions", "/api/chat")
 MAX_RECORDED = 256
@@ -252,7 +252,7 @@ class _Handler(BaseHTTPRequestHandler):
 
 def main(argv: list[str] | None = None) -> int:
     """Serve until SIGINT/SIGTERM; prints the base URL first (for scripts)."""
-    parser = argparse.ArgumentParser(
+    parser = CliParser(
         prog="python -m reasoner_agent.oracles.fake_server",
         description="A scripted OpenAI-compatible (and Ollama /api/chat) vision LMM server for trying the cell "
                     "without a GPU. GRP replies name the cell holding a fixed point of the view.")

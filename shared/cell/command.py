@@ -29,7 +29,8 @@ import zenoh
 
 from shared.cell.client import CellClient, StepTimeout
 from shared.cell.object_names import resolve_object
-from shared.errors import ConfigError
+from shared.cli_parser import CliParser
+from shared.errors import ConfigError, Stopped
 from shared.keys import Keys
 from shared.logs import setup_logging
 from shared.messages import ARM_COMMANDS, ArmCommand, ArmState, PickResult
@@ -201,7 +202,7 @@ class _Printer:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oracle-grasp command", description=__doc__.split("\n\n")[0], epilog=EPILOG)
+    p = CliParser(prog="oracle-grasp command", description=__doc__.split("\n\n")[0], epilog=EPILOG)
     p.add_argument("command", choices=ARM_COMMANDS, help="home, reset (a new scene), pick, auto (--count picks), stop")
     p.add_argument("--arm", default="panda", help="arm name in arm/{arm}/command (default: panda)")
     p.add_argument("--world", default="cell", help="world name in sim/{world}/... (default: cell)")
@@ -250,9 +251,11 @@ def main(argv: list[str] | None = None) -> int:
         with rt:
             timer.cancel()
             return run(rt, req, json_lines=args.json)
-    except ConfigError as exc:
+    except Stopped:
         if gave_up.is_set():
             return _fail(f"no router at {', '.join(settings.connect)} within {req.arm_timeout_s:g} s", EXIT_NO_ANSWER)
+        return 130  # Ctrl-C while waiting for the router
+    except ConfigError as exc:
         return _fail(exc, EXIT_BAD_INPUT)
     except StepTimeout as exc:
         return _fail(exc, EXIT_NO_ANSWER)

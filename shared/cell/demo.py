@@ -18,6 +18,7 @@ from pathlib import Path
 
 from shared.cell.client import CellClient, StepTimeout
 from shared.cell.launcher import AgentDied, AgentSpec, Cell, interrupt_on_sigterm
+from shared.cli_parser import CliParser
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.session import AgentRuntime
@@ -67,14 +68,14 @@ def cell_specs(opts: CellOptions) -> list[AgentSpec]:
 
 def add_cell_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--oracle", choices=ORACLES, default="geometric",
-                   help="geometric (embedded, default), annotation (sim ground truth: the method's ceiling), openai/ollama (an LMM server)")
+                   help="geometric (embedded, the default), annotation (sim ground truth: the method's ceiling), openai/ollama (an LMM server)")
     p.add_argument("--base-url", default="", help="LMM server for --oracle openai/ollama, e.g. http://gpu-host:8000/v1")
     p.add_argument("--model", default="", help="model name on the LMM server")
-    p.add_argument("--seed", type=int, default=0, help="first scene seed (default 0)")
-    p.add_argument("--realtime", type=float, default=1.0, help="sim speed: 1 = real time, 0 = as fast as the CPU allows")
-    p.add_argument("--camera-rate", type=float, default=5.0, dest="camera_rate", help="camera frames per second (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="first scene seed (default: %(default)s)")
+    p.add_argument("--realtime", type=float, default=1.0, help="sim speed: 1 = real time, 0 = as fast as the CPU allows (default: %(default)s)")
+    p.add_argument("--camera-rate", type=float, default=5.0, dest="camera_rate", help="camera frames per second (default: %(default)s)")
     p.add_argument("--robot-mjcf", default="", metavar="FILE.xml", help="a Panda MJCF (meshes) with the same joint names")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default out/<command>-<time>)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<command>-<time>)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     p.add_argument("-v", "--verbose", action="count", default=0)
 
@@ -87,12 +88,13 @@ def cell_options(args: argparse.Namespace, *, log_dir: Path, record: Path | None
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oracle-grasp demo", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--picks", type=int, default=3, help="number of picks, each on a new seeded scene")
-    p.add_argument("--record", type=Path, default=None, help="MCAP file to record the bus to (default OUT/cell.mcap)")
+    p = CliParser(prog="oracle-grasp demo",
+                  description="The whole cell on this machine: a router, the arm, the camera, the reasoner and the "
+                              "recorder as separate processes on loopback, N picks on seeded scenes, a summary.")
+    p.add_argument("--picks", type=int, default=3, help="number of picks, each on a new seeded scene (default: %(default)s)")
+    p.add_argument("--record", type=Path, default=None, help="MCAP file to record the bus to (default: OUT/cell.mcap)")
     p.add_argument("--no-record", action="store_true", help="do not record")
-    p.add_argument("--pick-timeout", type=float, default=180.0, help="seconds one pick may take")
+    p.add_argument("--pick-timeout", type=float, default=180.0, help="seconds one pick may take (default: %(default)s)")
     add_cell_arguments(p)
     return p
 
@@ -134,7 +136,7 @@ def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: fl
     overlay = ""
     jpeg = client.latest_overlay_jpeg()
     if grasp is not None and jpeg is not None:
-        path = out / "overlays" / f"pick-{index:02d}-{scene.model.object_name}.jpg"
+        path = out / "overlays" / f"pick-{index:02d}-{file_name_part(scene.model.object_name)}.jpg"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(jpeg)
         overlay = str(path)
@@ -147,6 +149,15 @@ def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: fl
         plan_s=result.timings_s.get("plan"), oracle_s=grasp.timings_s.get("oracle_wait") if grasp else None,
         grasp_s=grasp.timings_s.get("total") if grasp else None, lift_m=result.lift_height_m, overlay=overlay,
     )
+
+
+def file_name_part(name: str) -> str:
+    """``frying pan`` → ``frying-pan``: file names a shell needs no quotes for."""
+    return "-".join(name.split())
+
+
+def plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
 
 
 def summarise(lines: list[PickLine], out: Path, record: Path | None, wall_s: float) -> dict:
@@ -167,6 +178,15 @@ def summarise(lines: list[PickLine], out: Path, record: Path | None, wall_s: flo
         "overlays": [p.overlay for p in lines if p.overlay],
         "results": [asdict(p) for p in lines],
     }
+
+
+def write_summary(lines: list[PickLine], out: Path, record: Path | None, wall_s: float, *,
+                  interrupted: bool = False) -> dict:
+    """``OUT/summary.json`` of the picks done so far (all of them unless ``interrupted``)."""
+    summary = {**summarise(lines, out, record, wall_s), "interrupted": interrupted}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
 
 
 def default_out(command: str) -> Path:
@@ -196,23 +216,23 @@ def main(argv: list[str] | None = None) -> int:
                 AgentRuntime(role="demo", settings=cell.settings, handle_signals=False) as rt:
             client = CellClient(rt, watchdog=cell.check)
             client.latest_state(timeout_s=60)
-            say(f"cell up in {time.monotonic() - start:.1f} s (router {cell.endpoint}); {args.picks} picks")
+            say(f"cell up in {time.monotonic() - start:.1f} s (router {cell.endpoint}); {plural(args.picks, 'pick')}")
             for i in range(1, args.picks + 1):
                 lines.append(run_pick(client, i, args.seed + i - 1, out, args.pick_timeout))
                 say(lines[-1].text(args.picks))
     except KeyboardInterrupt:
-        say("interrupted: the cell is stopped")
+        write_summary(lines, out, record, time.monotonic() - start, interrupted=True)
+        say(f"interrupted: the cell is stopped; {plural(len(lines), 'pick')} done, summary in {out / 'summary.json'}")
         return 130
     except (AgentDied, StepTimeout, OracleGraspError) as exc:
         say(f"oracle-grasp demo: the cell failed: {exc}")
         return 1
-    summary = summarise(lines, out, record, time.monotonic() - start)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    summary = write_summary(lines, out, record, time.monotonic() - start)
     if args.json:
         print(json.dumps(summary))
     else:
         rate = summary["success_rate"]
-        say(f"\n{summary['successes']}/{summary['picks']} picks succeeded ({rate * 100:.0f} %); median reasoning "
+        say(f"\n{summary['successes']}/{plural(summary['picks'], 'pick')} succeeded ({rate * 100:.0f} %); median reasoning "
             f"{_fmt_s(summary['median_reason_s'])}, planning {_fmt_ms(summary['median_plan_s'])}; {summary['wall_s']:.0f} s in all")
         say(f"recording: {record}" if record else "recording: off")
         say(f"overlays and summary: {out}")

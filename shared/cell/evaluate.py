@@ -23,7 +23,9 @@ from shared.cell.client import CellClient, StepTimeout
 from shared.cell.demo import add_cell_arguments, cell_options, cell_specs, default_out
 from shared.cell.launcher import AgentDied, Cell, interrupt_on_sigterm
 from shared.cell.metrics import axis_error_deg, closest
+from shared.cell.object_names import arm_library, resolve_objects
 from shared.cell.progress import Progress
+from shared.cli_parser import CliParser
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.messages import Grasp, GraspOptions, SimModel, SimState
@@ -120,10 +122,13 @@ def _hint(model: SimModel, state: SimState, grasp: Grasp) -> SceneHint:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oracle-grasp eval", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--objects", default="all", help="'all' or a comma list of library objects (e.g. mug,hammer)")
-    p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object")
+    p = CliParser(prog="oracle-grasp eval",
+                  description="The paper's tables on the simulated object library: for every object and trial a "
+                              "seeded scene, the ablations on that same scene (grasp requests, no motion), then a "
+                              "real pick; errors against the scene's grasp annotations.")
+    p.add_argument("--objects", default="all", help="'all' (the default) or a comma list of library objects, e.g. mug,hammer,frying_pan "
+                        "(underscores for spaces; checked before the cell starts)")
+    p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object (default: %(default)s)")
     p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
     p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
     add_cell_arguments(p)
@@ -141,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     interrupt_on_sigterm()
     try:
         opts = cell_options(args, log_dir=out / "logs")
+        library = arm_library()
+        objects = resolve_objects(args.objects, library)  # before anything starts
     except OracleGraspError as exc:
         print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
         return 2
@@ -153,11 +160,9 @@ def main(argv: list[str] | None = None) -> int:
                 AgentRuntime(role="eval", settings=cell.settings, handle_signals=False) as rt:
             client = CellClient(rt, watchdog=cell.check)
             client.latest_state(timeout_s=60)
-            library = client.sim_model().library
-            objects = _objects(args.objects, library)
             progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
             for i, obj in enumerate(objects):
-                index = library.index(obj) if obj in library else i
+                index = library.index(obj)
                 for t in range(args.trials):
                     seed = scene_seed(base=args.seed, trial=t, object_index=index, library_size=len(library))
                     rows += run_scene(client, obj, t, seed, extra, progress, sheet)
@@ -176,14 +181,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"results: {paths['json']}  {paths['markdown']}  figure sheet: {paths.get('sheet', '(none)')}")
     return 0
 
-
-def _objects(spec: str, library: list[str]) -> list[str]:
-    if spec == "all":
-        if not library:
-            raise OracleGraspError("the arm did not report its object library; name objects with --objects a,b")
-        return list(library)
-    names = [s.strip() for s in spec.split(",") if s.strip()]
-    unknown = [n for n in names if library and n not in library]
-    if unknown:
-        raise OracleGraspError(f"unknown objects {unknown}; the library has: {', '.join(library)}")
-    return names

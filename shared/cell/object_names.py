@@ -7,7 +7,12 @@ and dashes stand for spaces and case does not matter.
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 from shared.errors import ConfigError
+
+LIST_TIMEOUT_S = 60.0
 
 
 def _canonical(name: str) -> str:
@@ -21,6 +26,20 @@ def resolve_object(name: str, library: list[str]) -> str:
     if found is None:
         raise ConfigError(f"unknown object {name!r}; the library has: {', '.join(library)}")
     return found
+
+
+def arm_library() -> list[str]:
+    """The arm agent's object library, asked of the agent's own command (``arm --list-objects``):
+    a client checks names before it starts a cell, without importing the agent."""
+    try:
+        done = subprocess.run([sys.executable, "-m", "shared.cli", "arm", "--list-objects"], capture_output=True,
+                              text=True, timeout=LIST_TIMEOUT_S, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired as exc:
+        raise ConfigError(f"oracle-grasp arm --list-objects gave no answer within {LIST_TIMEOUT_S:g} s") from exc
+    names = [line.strip() for line in done.stdout.splitlines() if line.strip()]
+    if done.returncode != 0 or not names:
+        raise ConfigError(f"oracle-grasp arm --list-objects failed: {done.stderr.strip()[-300:] or 'no names'}")
+    return names
 
 
 def resolve_objects(spec: str, library: list[str]) -> list[str]:

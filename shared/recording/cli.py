@@ -10,7 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from shared.errors import ConfigError, OracleGraspError
+from shared.cli_parser import CliParser
+from shared.errors import ConfigError, OracleGraspError, Stopped
 from shared.logs import setup_logging
 from shared.recording import well_known as wk
 from shared.recording.writer import COMPRESSIONS
@@ -26,7 +27,9 @@ def _setup(args: argparse.Namespace) -> None:
 
 
 def _fail(command: str, exc: Exception) -> int:
-    print(f"oracle-grasp {command}: {exc}", file=sys.stderr)
+    if isinstance(exc, Stopped):
+        return 0  # stopped before it was up: the log says so, like any stop
+    print(f"oracle-grasp {command}: error: {exc}", file=sys.stderr)
     return 2 if isinstance(exc, ConfigError) else 1
 
 
@@ -36,7 +39,7 @@ def _fail(command: str, exc: Exception) -> int:
 def record_parser() -> argparse.ArgumentParser:
     from shared.session import add_zenoh_arguments
 
-    p = argparse.ArgumentParser(
+    p = CliParser(
         prog="oracle-grasp record",
         description="Record every sample on the bus to MCAP: one channel per key, the Zenoh encoding and schema in "
                     "the channel metadata. Writes NAME.mcap.active, flushed every second, renamed to NAME.mcap when "
@@ -77,6 +80,8 @@ def _record(args: argparse.Namespace, argv: list[str]) -> int:
     settings = settings_from_args(args)
     started = datetime.datetime.now(datetime.timezone.utc)
     output = args.output or Path(f"recording_{started:%Y%m%d_%H%M%S}{wk.MCAP_SUFFIX}")
+    if not output.parent.is_dir():
+        raise ConfigError(f"-o {output}: the folder {output.parent} does not exist (create it first)")
     rec_config = RecorderConfig(keys=tuple(args.keys or [Keys(settings.prefix).everything()]), exclude=tuple(args.exclude))
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration {args.duration}: expected > 0 s")
@@ -117,7 +122,7 @@ def _remap(text: str) -> tuple[str, str]:
 def replay_parser() -> argparse.ArgumentParser:
     from shared.session import add_zenoh_arguments
 
-    p = argparse.ArgumentParser(
+    p = CliParser(
         prog="oracle-grasp replay",
         description="Put a recording back on the bus: original keys, encodings, payloads and relative timing. "
                     "On a terminal, space pauses and resumes, q quits.")
@@ -161,7 +166,9 @@ def _replay(args: argparse.Namespace) -> int:
     for path in args.files:  # say so before joining the bus, not after
         if not Path(path).is_file():
             raise ConfigError(f"{path}: no such file")
-    progress = ProgressLine()
+    if args.paused and not KeyControl.available():
+        raise ConfigError("--paused needs a terminal to resume from (space); without one, leave --paused out")
+    progress = ProgressLine(enabled=not args.quiet)
     with AgentRuntime(role="replay", settings=settings_from_args(args)) as rt:
         replayer = Replayer(rt.session, args.files, config=config, stop=rt.stop,
                             on_progress=lambda stats, clock: progress.update(_progress_text(stats, clock, keys)))
@@ -175,9 +182,14 @@ def _replay(args: argparse.Namespace) -> int:
             try:
                 stats = replayer.run()
             finally:
-                ended = "stopped" if rt.stop.is_set() else "done"
+                stopped = rt.stop.is_set()
+                ended = "stopped" if stopped else "done"
                 progress.update(_progress_text(replayer.stats, replayer.clock, keys, ended=ended), force=True)
                 progress.close()
+    if stats.published == 0 and not stopped:
+        print("oracle-grasp replay: error: no message matched (check --keys, --exclude, --start, --duration "
+              "against `oracle-grasp mcap info`)", file=sys.stderr)
+        return 1
     print(f"replayed {stats.published} messages ({stats.loops} pass{'es' if stats.loops != 1 else ''})",
           file=sys.stderr)
     return 0
@@ -198,14 +210,15 @@ def _progress_text(stats, clock, keys, *, ended: str = "") -> str:
 
 
 def mcap_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oracle-grasp mcap", description="Tools for the cell's MCAP recordings.")
+    p = CliParser(prog="oracle-grasp mcap", description="Tools for the cell's MCAP recordings.")
     sub = p.add_subparsers(dest="tool", required=True, metavar="{info,recover,export}")
     info = sub.add_parser("info", help="duration, channels with counts, rates and schemas")
     info.add_argument("files", nargs="+", type=Path, metavar="FILE")
     rec = sub.add_parser("recover", help="turn a cut-short recording (NAME.mcap.active) into an indexed file")
     rec.add_argument("files", nargs="+", type=Path, metavar="FILE")
     rec.add_argument("-o", "--output", type=Path, help="output (one FILE only; default: NAME.mcap for "
-                                                       "NAME.mcap.active, else NAME.recovered.mcap)")
+                                                       "NAME.mcap.active, else NAME.recovered.mcap; a complete "
+                                                       "FILE is only rewritten with -o)")
     exp = sub.add_parser("export", help="rewrite for Foxglove: images, annotations, joint states, transforms")
     exp.add_argument("file", type=Path, metavar="FILE")
     exp.add_argument("--foxglove", type=Path, required=True, metavar="OUT.mcap", help="the file to write")
@@ -231,11 +244,14 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
-    from shared.recording.recover import recover
+    from shared.recording.recover import is_complete, recover
 
     if args.output is not None and len(args.files) != 1:
         raise ConfigError("recover -o OUT takes one FILE; without -o each FILE gets its own name")
     for path in args.files:
+        if args.output is None and not path.name.endswith(wk.ACTIVE_SUFFIX) and is_complete(path):
+            print(f"{path} is complete and indexed: it needs no recovery (-o OUT rewrites it all the same)")
+            continue
         result = recover(path, output=args.output)
         print(f"{result.source} → {result.output}: {result.messages} messages on {result.channels} channels "
               f"({result.stopped_at})")
@@ -245,11 +261,14 @@ def _recover(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from shared.recording.export_foxglove import export_foxglove
 
+    if not args.foxglove.parent.is_dir():
+        raise ConfigError(f"--foxglove {args.foxglove}: the folder {args.foxglove.parent} does not exist")
     stats = export_foxglove(args.file, args.foxglove)
     for topic, count in sorted(stats.exported.items()):
         print(f"{topic:<48} {count:>8} msgs")
     if stats.skipped:
         print("left out: " + ", ".join(f"{name} ({count})" for name, count in sorted(stats.skipped.items())))
+    print(f"wrote {args.foxglove}: {sum(stats.exported.values())} messages on {len(stats.exported)} topics")
     return 0
 
 

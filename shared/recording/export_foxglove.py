@@ -111,8 +111,9 @@ def export_foxglove(source: Path, output: Path, *, compression: str = "zstd") ->
         output.unlink(missing_ok=True)  # no half export left behind to be mistaken for a whole one
         raise
     writer.close()
-    log.info("exported %s → %s: %d messages on %d topics; left out %s", source, output,
-             sum(stats.exported.values()), len(stats.exported), dict(stats.skipped) or "nothing")
+    # The CLI prints the table; the log only keeps it for debugging.
+    log.debug("exported %s → %s: %d messages on %d topics", source, output, sum(stats.exported.values()),
+              len(stats.exported))
     return stats
 
 

@@ -20,6 +20,7 @@ from typing import IO, Iterator
 
 import zstandard
 from mcap.exceptions import EndOfFile, McapError
+from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
@@ -93,9 +94,22 @@ def recover(source: Path, *, output: Path | None = None) -> RecoverResult:
     os.replace(partial, output)
     result = RecoverResult(source=source, output=output, messages=copier.messages, channels=len(copier.channels),
                            complete=complete, stopped_at=stopped_at)
-    log.info("recovered %s → %s: %d messages on %d channels (%s)", source, output, result.messages,
-             result.channels, stopped_at)
+    log.debug("recovered %s → %s: %d messages on %d channels (%s)", source, output, result.messages,
+              result.channels, stopped_at)
     return result
+
+
+def is_complete(path: Path) -> bool:
+    """True for a finished, indexed MCAP file (closing magic and a readable summary): nothing to recover."""
+    try:
+        with open(path, "rb") as stream:
+            stream.seek(-len(MCAP0_MAGIC), os.SEEK_END)
+            if stream.read() != MCAP0_MAGIC:
+                return False
+            stream.seek(0)
+            return make_reader(stream).get_summary() is not None
+    except (OSError, *_DAMAGE):
+        return False
 
 
 def recover_leftovers(folder: Path) -> list[RecoverResult]:

@@ -22,7 +22,8 @@ PLAIN_INTERVAL_S = 5.0
 class ProgressLine:
     """One status line on ``stream``, redrawn in place on a terminal."""
 
-    def __init__(self, stream: TextIO = sys.stderr) -> None:
+    def __init__(self, stream: TextIO = sys.stderr, *, enabled: bool = True) -> None:
+        self._enabled = enabled  # off with -q: warnings and errors only
         self._stream = stream
         self._tty = stream.isatty()
         self._interval_s = TTY_INTERVAL_S if self._tty else PLAIN_INTERVAL_S
@@ -31,7 +32,7 @@ class ProgressLine:
 
     def update(self, text: str, *, force: bool = False) -> None:
         now = time.monotonic()
-        if not force and now - self._last < self._interval_s:
+        if not self._enabled or (not force and now - self._last < self._interval_s):
             return
         self._last = now
         if self._tty:
@@ -65,13 +66,17 @@ class KeyControl:
     def active(self) -> bool:
         return self._saved is not None
 
-    def __enter__(self) -> "KeyControl":
+    @staticmethod
+    def available(stdin: TextIO = sys.stdin) -> bool:
+        """Whether ``stdin`` is a terminal keys can come from."""
         try:
-            fd = self._stdin.fileno()
-            interactive = os.isatty(fd)
+            return os.isatty(stdin.fileno())
         except (ValueError, OSError, AttributeError):
-            interactive = False
-        if interactive:
+            return False
+
+    def __enter__(self) -> "KeyControl":
+        if self.available(self._stdin):
+            fd = self._stdin.fileno()
             self._saved = termios.tcgetattr(fd)
             tty.setcbreak(fd)
             self._thread = threading.Thread(target=self._read, args=(fd,), name="replay-keys", daemon=True)
