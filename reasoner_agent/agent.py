@@ -35,6 +35,7 @@ from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.method.result import GraspResult
 from reasoner_agent.oracles.base import Oracle, OracleError
 from reasoner_agent.overlay import overlay_jpeg
+from reasoner_agent.overlay_outcomes import PickOutcomes
 from reasoner_agent.prompts import Prompts, load_prompts
 from reasoner_agent.requests import Pending, RequestQueue
 from reasoner_agent.scene_hints import SceneHints
@@ -110,6 +111,7 @@ class ReasonerAgent:
         self._seq = 0
         self._seen: dict[str, int] = {}
         self._worker: threading.Thread | None = None
+        self.outcomes = PickOutcomes(rt, publish=self._put_overlay, quality=self.config.overlay_quality)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -123,6 +125,8 @@ class ReasonerAgent:
         self.rt.declare(self.rt.session.declare_queryable(keys.grasp_all(), self._on_query, complete=False))
         if self.hints is not None:
             self.hints.start()
+        if self.config.overlay:
+            self.outcomes.start()
         for cam in cameras:
             self.rt.subscribe(keys.camera_rgbd(cam), RgbdFrame, self._on_frame)
         self._worker = threading.Thread(target=self._work, name="reasoner-worker", daemon=True)
@@ -136,6 +140,7 @@ class ReasonerAgent:
         self.frames.wake()
         if self._worker is not None:
             self._worker.join(timeout_s)
+        self.outcomes.stop()
         self.log.info("reasoner: served %d grasps, %d stopped early, %d requests dropped",
                       self.served, self.stopped_early, self.dropped_requests)
 
@@ -305,7 +310,11 @@ class ReasonerAgent:
             except (cv2.error, RuntimeError, ValueError) as exc:  # the grasp is out; a picture is not worth a crash
                 self.log.warning("reasoner: no overlay for grasp %r: %s", grasp.request_id, exc)
                 return
-            self.rt.put_bytes(self.rt.keys.viz_grasp(cam), jpeg, OVERLAY_ENCODING, drop=True)
+            self._put_overlay(cam, jpeg)
+            self.outcomes.remember(grasp.request_id, cam, rgb, result)
+
+    def _put_overlay(self, camera: str, jpeg: bytes) -> None:
+        self.rt.put_bytes(self.rt.keys.viz_grasp(camera), jpeg, OVERLAY_ENCODING, drop=True)
 
     def _next_seq(self) -> int:
         self._seq += 1

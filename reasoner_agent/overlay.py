@@ -5,12 +5,17 @@
 - the grasp pixel p̄ (blue dot) and its axis θ (blue line; the fingers
   close across it);
 - the depth-refined pixel p* (green dot) with the clearance circle r(z*);
-- one caption line: oracle, queries, early stop, angle, depth.
+- a header: the object's name when known (else how the oracle saw it), the
+  pick's outcome once known, and one line of figures (oracle, queries, early
+  stop, angle, depth), in the corner where it hides least of the object;
+- a legend of the marks (grasp point, refined point, the axis the fingers
+  close across), in another free corner.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -25,8 +30,29 @@ SHIFT = 4  # sub-pixel drawing: coordinates × 16
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
-def render_overlay(rgb: np.ndarray, result: GraspResult) -> np.ndarray:
-    """A new (h, w, 3) uint8 RGB image: ``rgb`` with ``result`` drawn on it."""
+SUCCESS_RGB, FAILURE_RGB, TEXT_RGB = (90, 235, 110), (255, 95, 95), (255, 255, 255)
+PANEL_ALPHA = 0.7  # the boxes darken what is under them without blacking it out
+Box = tuple[int, int, int, int]  # x0, y0, x1, y1 in pixels
+
+
+@dataclass(frozen=True, kw_only=True)
+class PickVerdict:
+    """The outcome of the pick that executed the grasp, once the arm reported it."""
+
+    success: bool
+    text: str  # e.g. "SUCCEEDED: lifted 14.8 cm" or "FAILED: the object slipped"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Layout:
+    header: Box
+    legend: Box | None
+
+
+def render_overlay(rgb: np.ndarray, result: GraspResult, *, object_name: str = "",
+                   verdict: PickVerdict | None = None) -> np.ndarray:
+    """A new (h, w, 3) uint8 RGB image: ``rgb`` with ``result`` drawn on it; ``object_name`` ("" when
+    unknown) and ``verdict`` (None until the pick ends) go in the header."""
     image = _heat(rgb, result)
     scale = max(rgb.shape[:2]) / 640.0
     for pick in result.picks:
@@ -34,13 +60,19 @@ def render_overlay(rgb: np.ndarray, result: GraspResult) -> np.ndarray:
             cv2.polylines(image, [_fixed(pick.polygon)], True, OUTLINE_RGB, 1, cv2.LINE_AA, SHIFT)
     if result.ok:
         _draw_grasp(image, result, scale)
-    _caption(image, result, scale)
+    header = header_lines(result, object_name=object_name, verdict=verdict)
+    legend = legend_lines(result) if result.ok else []
+    layout = plan_layout(image.shape, scale, object_region(result), header=header, legend=legend)
+    _panel(image, layout.header, header, scale)
+    if layout.legend is not None:
+        _panel(image, layout.legend, legend, scale)
     return image
 
 
-def overlay_jpeg(rgb: np.ndarray, result: GraspResult, *, quality: int = 85) -> bytes:
+def overlay_jpeg(rgb: np.ndarray, result: GraspResult, *, quality: int = 85, object_name: str = "",
+                 verdict: PickVerdict | None = None) -> bytes:
     """The overlay as JPEG bytes (what the reasoner publishes on oracle/viz/{camera}/grasp)."""
-    bgr = cv2.cvtColor(render_overlay(rgb, result), cv2.COLOR_RGB2BGR)
+    bgr = cv2.cvtColor(render_overlay(rgb, result, object_name=object_name, verdict=verdict), cv2.COLOR_RGB2BGR)
     ok, data = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise RuntimeError("JPEG encoding of the overlay failed")
@@ -105,17 +137,106 @@ def _dot(image: np.ndarray, at: tuple[float, float], colour, scale: float) -> No
     cv2.circle(image, _pt(*at), round(radius * (1 << SHIFT)), colour, -1, cv2.LINE_AA, SHIFT)
 
 
-def _caption(image: np.ndarray, result: GraspResult, scale: float) -> None:
+# A line of a panel: its text, its colour, and the mark drawn before it ("dot", "refined", "axis" or "").
+Line = tuple[str, tuple[int, int, int], str]
+
+
+def header_lines(result: GraspResult, *, object_name: str, verdict: PickVerdict | None) -> list[Line]:
+    lines: list[Line] = []
+    if object_name:
+        lines.append((object_name, TEXT_RGB, ""))
+    elif result.scene_context:  # how the oracle saw the object, when nothing names it
+        context = result.scene_context
+        lines.append((f"seen as: {context[:60]}{'...' if len(context) > 60 else ''}", TEXT_RGB, ""))
+    if verdict is not None:
+        lines.append((verdict.text, SUCCESS_RGB if verdict.success else FAILURE_RGB, ""))
     if result.ok:
         parts = [f"{result.oracle}/{result.model}" if result.model else result.oracle, f"{result.queries} queries",
                  "stopped early" if result.stopped_early else "no early stop", f"theta {result.angle_deg:+.1f} deg"]
         if result.depth_m > 0.0:
             parts.append(f"z {result.depth_m:.3f} m")
-        text, colour = "  |  ".join(parts), (255, 255, 255)
+        lines.append(("  |  ".join(parts), TEXT_RGB, ""))
     else:
-        text, colour = f"no grasp: {result.error}", (255, 90, 90)
+        lines.append((f"no grasp: {result.error}", FAILURE_RGB, ""))
+    return lines
+
+
+def legend_lines(result: GraspResult) -> list[Line]:
+    lines: list[Line] = [("grasp point", TEXT_RGB, "dot")]
+    if result.depth_m > 0.0:
+        lines.append(("refined point (depth)", TEXT_RGB, "refined"))
+    lines.append(("axis: the fingers close across it", TEXT_RGB, "axis"))
+    return lines
+
+
+def object_region(result: GraspResult) -> Box | None:
+    """The box around what the picks and the grasp mark: where the object is, as far as the overlay knows."""
+    points = [p for pick in result.picks if not pick.skipped for p in pick.polygon]
+    if result.ok:
+        points += [result.pixel, result.refined_pixel]
+    if not points:
+        return None
+    xy = np.asarray(points, dtype=np.float64)
+    (x0, y0), (x1, y1) = np.floor(xy.min(axis=0)), np.ceil(xy.max(axis=0))
+    return int(x0), int(y0), int(x1), int(y1)
+
+
+def plan_layout(shape: tuple[int, ...], scale: float, region: Box | None, *, header: list[Line],
+                legend: list[Line]) -> Layout:
+    """Header and legend each in the corner where they cover least of ``region`` (and not each other)."""
+    height, width = shape[:2]
+    avoid = [region] if region is not None else []
+    header_box = _place(_panel_size(header, scale), width, height, avoid)
+    legend_box = _place(_panel_size(legend, scale), width, height, [*avoid, header_box]) if legend else None
+    return Layout(header=header_box, legend=legend_box)
+
+
+def _font(scale: float) -> tuple[float, int, int]:
+    """Font scale, line height and padding for an image ``scale`` × 640 px wide."""
     font_scale = 0.45 * max(scale, 0.6)
-    (tw, th), base = cv2.getTextSize(text, FONT, font_scale, 1)
-    pad = max(3, round(4 * scale))
-    cv2.rectangle(image, (0, 0), (min(tw + 2 * pad, image.shape[1] - 1), th + base + 2 * pad), (0, 0, 0), -1)
-    cv2.putText(image, text, (pad, th + pad), FONT, font_scale, colour, 1, cv2.LINE_AA)
+    (_, th), base = cv2.getTextSize("Ag", FONT, font_scale, 1)
+    return font_scale, th + base + max(2, round(3 * scale)), max(3, round(4 * scale))
+
+
+def _panel_size(lines: list[Line], scale: float) -> tuple[int, int]:
+    font_scale, line_h, pad = _font(scale)
+    mark_w = line_h + pad  # room for a mark before the text
+    widths = [cv2.getTextSize(text, FONT, font_scale, 1)[0][0] + (mark_w if mark else 0) for text, _, mark in lines]
+    return max(widths, default=0) + 2 * pad, len(lines) * line_h + 2 * pad
+
+
+def _place(size: tuple[int, int], width: int, height: int, avoid: list[Box]) -> Box:
+    w, h = min(size[0], width), min(size[1], height)
+    corners = [(0, 0), (width - w, 0), (0, height - h), (width - w, height - h)]  # preferred order
+    boxes = [(x, y, x + w, y + h) for x, y in corners]
+    return min(boxes, key=lambda box: sum(_overlap(box, other) for other in avoid))
+
+
+def _overlap(a: Box, b: Box) -> int:
+    return max(0, min(a[2], b[2]) - max(a[0], b[0])) * max(0, min(a[3], b[3]) - max(a[1], b[1]))
+
+
+def _panel(image: np.ndarray, box: Box, lines: list[Line], scale: float) -> None:
+    x0, y0, x1, y1 = box
+    area = image[y0:y1, x0:x1]
+    area[:] = (area * (1.0 - PANEL_ALPHA)).astype(np.uint8)
+    font_scale, line_h, pad = _font(scale)
+    for i, (text, colour, mark) in enumerate(lines):
+        top = y0 + pad + i * line_h
+        x = x0 + pad
+        if mark:
+            _mark(image, mark, (x, top, x + line_h, top + line_h), scale)
+            x += line_h + pad
+        cv2.putText(image, text, (x, top + line_h - pad), FONT, font_scale, colour, 1, cv2.LINE_AA)
+
+
+def _mark(image: np.ndarray, mark: str, cell: Box, scale: float) -> None:
+    cx, cy = (cell[0] + cell[2]) / 2, (cell[1] + cell[3]) / 2
+    if mark == "axis":
+        thick = max(2, round(2 * scale))
+        cv2.line(image, _pt(cell[0], cy), _pt(cell[2], cy), GRASP_RGB, thick, cv2.LINE_AA, SHIFT)
+        return
+    colour = GRASP_RGB if mark == "dot" else REFINED_RGB
+    radius = (cell[3] - cell[1]) / 2 - 2
+    cv2.circle(image, _pt(cx, cy), round((radius + 1) * (1 << SHIFT)), (255, 255, 255), -1, cv2.LINE_AA, SHIFT)
+    cv2.circle(image, _pt(cx, cy), round(radius * (1 << SHIFT)), colour, -1, cv2.LINE_AA, SHIFT)

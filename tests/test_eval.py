@@ -38,5 +38,5 @@ def test_eval_rejects_unknown_objects(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "shared.cli", "eval", "--objects", "anvil", "--trials", "1",
                            "--out", str(tmp_path)], cwd=REPO, env=agent_env(), capture_output=True, text=True,
                           timeout=120)
-    assert proc.returncode == 1
-    assert "unknown objects ['anvil']" in proc.stderr and "mug" in proc.stderr
+    assert proc.returncode == 2  # bad input, said before the cell starts
+    assert "unknown object 'anvil'" in proc.stderr and "mug" in proc.stderr and "cell up" not in proc.stderr

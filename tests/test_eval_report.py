@@ -66,10 +66,46 @@ def test_tables_and_files(tmp_path):
     assert res["early_stop_rate"] == pytest.approx(0.5)
     jpeg = cv2.imencode(".jpg", np.zeros((48, 64, 3), np.uint8))[1].tobytes()
     tile = report.annotate_overlay(jpeg, SceneHint(annotations=[PixelAnnotation(u=30, v=20, angle_rad=0.3)]))
-    paths = report.write(tmp_path, rows, res, {"mug": tile, "hammer": jpeg})
+    paths = report.write(tmp_path, rows, res, {"mug": report.Tile(jpeg=tile, success=True),
+                                               "hammer": report.Tile(jpeg=jpeg, success=False)})
     md = paths["markdown"].read_text()
     assert "| mug | 20.0 | – | – | 10.0 |" in md
-    assert paths["sheet"].suffix == ".png" and cv2.imread(str(paths["sheet"])).shape[1] == 4 * 320
+    assert paths["sheet"].suffix == ".png" and cv2.imread(str(paths["sheet"])).shape[1] >= 2 * report.TILE_W
+
+
+def test_figure_sheet_tiles_are_large_marked_and_never_black():
+    jpeg = cv2.imencode(".jpg", np.full((480, 640, 3), 90, np.uint8))[1].tobytes()
+    tiles = {name: report.Tile(jpeg=jpeg, success=ok) for name, ok in
+             [("mug", True), ("hammer", False), ("frying pan", None), ("kettle", True), ("bottle", True)]}
+    sheet = report.figure_sheet(tiles)
+    g, w, lh = report.GUTTER, report.TILE_W, report.LABEL_H
+    assert w >= 480 and sheet.shape[1] == g + 4 * (w + g)
+    tile_h = lh + 360  # 640x480 scaled to 480 wide
+    assert sheet.shape[0] == g + 2 * (tile_h + g)
+    # sorted: bottle, frying pan, hammer, kettle | mug; each label bar carries its pick's mark
+    def label(i):
+        y, x = g + (i // 4) * (tile_h + g), g + (i % 4) * (w + g)
+        return sheet[y:y + lh, x:x + w].reshape(-1, 3).astype(int)
+
+    def has(pixels, colour):
+        return bool((np.abs(pixels - colour).max(axis=1) < 30).any())
+
+    assert has(label(0), report.MARK_BGR[True]) and has(label(2), report.MARK_BGR[False])
+    assert has(label(1), report.MARK_BGR[None]) and not has(label(1), report.MARK_BGR[True])
+    # the free places of the last row are the sheet's background, not a black tile
+    free = sheet[g + tile_h + g:, g + 1 * (w + g):]
+    assert (free.reshape(-1, 3) == report.SHEET_BGR).all()
+
+
+def test_annotations_stand_out_from_red_picks_and_objects():
+    red = np.zeros((120, 160, 3), np.uint8)
+    red[:] = (30, 30, 200)  # a red object (BGR)
+    jpeg = cv2.imencode(".jpg", red)[1].tobytes()
+    out = cv2.imdecode(np.frombuffer(report.annotate_overlay(
+        jpeg, SceneHint(annotations=[PixelAnnotation(u=80, v=60, angle_rad=0.0)])), np.uint8), cv2.IMREAD_COLOR)
+    centre = out[60, 80].astype(int)
+    assert np.abs(centre - report.ANNOTATION_BGR).max() < 40  # yellow, far from the red around it
+    assert np.abs(centre - (30, 30, 200)).max() > 150
 
 
 def test_every_object_and_trial_gets_a_scene_pose_of_its_own():

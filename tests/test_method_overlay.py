@@ -7,7 +7,10 @@ import numpy as np
 
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles.scripted import ScriptedOracle
-from reasoner_agent.overlay import GRASP_RGB, REFINED_RGB, overlay_jpeg, render_overlay
+from reasoner_agent.overlay import (
+    FAILURE_RGB, GRASP_RGB, REFINED_RGB, SUCCESS_RGB, PickVerdict, header_lines, object_region, overlay_jpeg,
+    plan_layout, render_overlay,
+)
 from shared.messages import GraspOptions, Intrinsics
 
 RGB = np.full((480, 640, 3), 100, np.uint8)
@@ -32,8 +35,8 @@ def test_heat_map_grasp_and_refined_point_are_drawn():
     assert tuple(image[v, u]) == GRASP_RGB and tuple(image[rv, ru]) == REFINED_RGB
     ring = round(result.clearance_px)
     assert np.abs(image[rv, ru + ring].astype(int) - REFINED_RGB).max() < 60  # the clearance circle
-    far = image[470, 10]
-    assert tuple(far) == (100, 100, 100)  # no cell there
+    far = image[470, 630]
+    assert tuple(far) == (100, 100, 100)  # no cell, no panel there
     heat = image[rv + 3, ru - 14]
     assert heat[0] > heat[1] + 20  # red where the picks agree
 
@@ -50,3 +53,43 @@ def test_a_failed_grasp_still_renders_with_its_reason():
     image = render_overlay(RGB, result)
     assert (image[:20, :200, 0] > 200).any()  # the caption in light red
     assert not (np.all(image == GRASP_RGB, axis=-1)).any()
+
+
+def _inside(box, image, colour) -> bool:
+    x0, y0, x1, y1 = box
+    return bool((np.abs(image[y0:y1, x0:x1].astype(int) - colour).max(axis=-1) < 40).any())
+
+
+def test_legend_names_the_marks_and_the_header_the_object_and_the_outcome():
+    depth = np.full((480, 640), 0.8, np.float32)
+    depth[:, 345:350] = 0.7
+    result = grasp(depth)
+    verdict = PickVerdict(success=True, text="SUCCEEDED: lifted 14.8 cm")
+    lines = header_lines(result, object_name="frying pan", verdict=verdict)
+    assert [text for text, _, _ in lines[:2]] == ["frying pan", "SUCCEEDED: lifted 14.8 cm"]
+    image = render_overlay(RGB, result, object_name="frying pan", verdict=verdict)
+    layout = plan_layout(RGB.shape, 1.0, object_region(result), header=lines,
+                         legend=[("grasp point", (0, 0, 0), "dot"), ("refined point (depth)", (0, 0, 0), "refined"),
+                                 ("axis: the fingers close across it", (0, 0, 0), "axis")])
+    assert layout.legend is not None
+    # the legend shows each mark in its colour; the outcome is green in the header
+    assert _inside(layout.legend, image, GRASP_RGB) and _inside(layout.legend, image, REFINED_RGB)
+    assert _inside(layout.header, image, SUCCESS_RGB)
+    failed = render_overlay(RGB, result, verdict=PickVerdict(success=False, text="FAILED: slipped"))
+    assert _inside(layout.header, failed, FAILURE_RGB) and not _inside(layout.header, failed, SUCCESS_RGB)
+
+
+def test_the_header_never_covers_the_object():
+    for target in ((320.0, 25.0), (40.0, 30.0), (600.0, 450.0), (320.0, 240.0)):
+        oracle = ScriptedOracle.aiming_at([target])
+        result = predict_grasp(RGB, oracle=oracle, options=GraspOptions())
+        region = object_region(result)
+        layout = plan_layout(RGB.shape, 1.0, region, header=header_lines(result, object_name="mug", verdict=None),
+                             legend=[("grasp point", (0, 0, 0), "dot")])
+        for box in (layout.header, layout.legend):
+            overlap_w = min(box[2], region[2]) - max(box[0], region[0])
+            overlap_h = min(box[3], region[3]) - max(box[1], region[1])
+            assert overlap_w <= 0 or overlap_h <= 0, (target, box, region)
+        image = render_overlay(RGB, result, object_name="mug")
+        u, v = (round(x) for x in result.pixel)
+        assert tuple(image[v, u]) == GRASP_RGB  # the grasp mark is on top, not under a panel

@@ -210,7 +210,7 @@ def test_space_pauses_and_resumes_a_replay_in_a_terminal(zenoh_router, client_se
     with open_session(client_settings) as session:
         collector = Collector(session, "oracle/arm/**")
         proc = subprocess.Popen(
-            [sys.executable, "-m", "shared.cli", "replay", str(path), "--keys", "oracle/arm/**", "--paused", "-q",
+            [sys.executable, "-m", "shared.cli", "replay", str(path), "--keys", "oracle/arm/**", "--paused",
              "--mode", "client", "--connect", zenoh_router.endpoint],
             stdin=term.slave, stdout=term.slave, stderr=term.slave, cwd=REPO, env=agent_env(), start_new_session=True)
         os.close(term.slave)

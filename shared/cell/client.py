@@ -95,14 +95,33 @@ class CellClient:
         rt.subscribe(k.sim_state(world), SimState, self.states.put)
         rt.subscribe(k.arm_state(arm), ArmState, self.arm_states.put)
         self._viz: bytes | None = None
+        self._viz_count = 0
+        self._viz_cond = threading.Condition()
         rt.declare(rt.session.declare_subscriber(k.viz_grasp(camera), self._on_viz))
 
     def _on_viz(self, sample: Any) -> None:
-        self._viz = sample.payload.to_bytes()
+        with self._viz_cond:
+            self._viz = sample.payload.to_bytes()
+            self._viz_count += 1
+            self._viz_cond.notify_all()
 
     def latest_overlay_jpeg(self) -> bytes | None:
         """The reasoner's latest overlay (JPEG), if one came."""
         return self._viz
+
+    def overlay_count(self) -> int:
+        """How many overlays came so far (to wait for the ones after a point)."""
+        with self._viz_cond:
+            return self._viz_count
+
+    def wait_overlay(self, *, count: int, timeout_s: float) -> bytes | None:
+        """The latest overlay once ``count`` have come, or the latest one there is after ``timeout_s``.
+
+        A pick's grasp gets one overlay, and a second, with the outcome, once the reasoner has the
+        pick's result: ``wait_overlay(count=before + 2, ...)`` gets that one."""
+        with self._viz_cond:
+            self._viz_cond.wait_for(lambda: self._viz_count >= count, timeout_s)
+            return self._viz
 
     def command(self, command: str, **fields: Any) -> ArmCommand:
         return put_command(self.rt, arm=self.arm, command=command, **fields)

@@ -24,6 +24,7 @@ from shared.logs import setup_logging
 from shared.session import AgentRuntime
 
 ORACLES = ("geometric", "annotation", "openai", "ollama")
+OUTCOME_OVERLAY_S = 2.0  # how long a pick's overlay with its outcome may lag its result
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -132,9 +133,10 @@ def _fmt_ms(v: float | None) -> str:
 
 def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: float) -> PickLine:
     scene = client.reset(seed=seed)
+    before = client.overlay_count()
     result, grasp = client.pick(timeout_s=timeout_s)
     overlay = ""
-    jpeg = client.latest_overlay_jpeg()
+    jpeg = client.wait_overlay(count=before + 2, timeout_s=OUTCOME_OVERLAY_S) if grasp is not None else None
     if grasp is not None and jpeg is not None:
         path = out / "overlays" / f"pick-{index:02d}-{file_name_part(scene.model.object_name)}.jpg"
         path.parent.mkdir(parents=True, exist_ok=True)

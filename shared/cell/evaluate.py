@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 from shared.annotations import SceneHint, pixel_to_camera, project_annotations
 from shared.cell import report
 from shared.cell.client import CellClient, StepTimeout
-from shared.cell.demo import add_cell_arguments, cell_options, cell_specs, default_out
+from shared.cell.demo import OUTCOME_OVERLAY_S, add_cell_arguments, cell_options, cell_specs, default_out
 from shared.cell.launcher import AgentDied, Cell, interrupt_on_sigterm
 from shared.cell.metrics import axis_error_deg, closest
 from shared.cell.object_names import arm_library, resolve_objects
@@ -93,7 +93,7 @@ def variants(ablation: bool, k_sweep: bool) -> dict[str, GraspOptions]:
 
 
 def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
-              sheet: dict[str, bytes]) -> list[Trial]:
+              sheet: dict[str, report.Tile]) -> list[Trial]:
     scene = client.reset(object_name=obj, seed=seed)
     ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
     rows = []
@@ -103,6 +103,7 @@ def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[st
         rows.append(score(grasp, _hint(scene.model, state, grasp), variant=name, **ident))
         progress.step(f"{obj} #{trial} {name}")
     state = client.latest_state()
+    before = client.overlay_count()
     result, grasp = client.pick()
     hint = _hint(scene.model, state, grasp) if grasp is not None else None
     if hint is not None:
@@ -110,9 +111,10 @@ def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[st
     else:
         row = Trial(status=result.status, error=result.reason, variant="full", **ident)
     rows.append(Trial(**{**asdict(row), "success": result.success, "lift_m": result.lift_height_m}))
-    jpeg = client.latest_overlay_jpeg()
-    if jpeg is not None and hint is not None and trial == 0:
-        sheet[obj] = report.annotate_overlay(jpeg, hint)
+    if hint is not None and trial == 0:
+        jpeg = client.wait_overlay(count=before + 2, timeout_s=OUTCOME_OVERLAY_S)
+        if jpeg is not None:
+            sheet[obj] = report.Tile(jpeg=report.annotate_overlay(jpeg, hint), success=result.success)
     progress.step(f"{obj} #{trial} pick: {'success' if result.success else result.status}")
     return rows
 
@@ -153,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     extra = variants(args.ablation, args.k_sweep)
     rows: list[Trial] = []
-    sheet: dict[str, bytes] = {}
+    sheet: dict[str, report.Tile] = {}
     start = time.monotonic()
     try:
         with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -91,32 +91,66 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+ANNOTATION_BGR = (0, 230, 255)  # yellow: stands out from the red picks, the blue/green grasp marks and red objects
+SHEET_BGR = (235, 235, 235)  # the sheet's background, gutters and the last row's free places
+LABEL_BGR = (40, 40, 40)
+MARK_BGR = {True: (70, 190, 60), False: (50, 50, 220), None: (150, 150, 150)}
+MARK_TEXT = {True: "picked", False: "not picked", None: "no pick"}
+TILE_W, GUTTER, LABEL_H = 480, 8, 34
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+@dataclass(frozen=True, kw_only=True)
+class Tile:
+    """One object's picture on the figure sheet and how its pick went (None: no pick)."""
+
+    jpeg: bytes
+    success: bool | None = None
+
+
 def annotate_overlay(jpeg: bytes, hint: SceneHint) -> bytes:
-    """The reasoner's overlay (its prediction) with the ground truth drawn in red."""
+    """The reasoner's overlay (its prediction) with the ground-truth annotations drawn on it in yellow."""
     img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
     if img is None:
         return jpeg
     for a in hint.annotations:
         c = np.array([a.u, a.v])
         d = 40 * np.array([math.cos(a.angle_rad), math.sin(a.angle_rad)])
-        cv2.line(img, tuple(map(int, c - d)), tuple(map(int, c + d)), (0, 0, 255), 2, cv2.LINE_AA)
-        cv2.circle(img, tuple(map(int, c)), 6, (0, 0, 255), -1, cv2.LINE_AA)
+        ends = tuple(map(int, c - d)), tuple(map(int, c + d))
+        cv2.line(img, *ends, (0, 0, 0), 5, cv2.LINE_AA)  # a dark edge keeps it readable on any background
+        cv2.line(img, *ends, ANNOTATION_BGR, 2, cv2.LINE_AA)
+        cv2.circle(img, tuple(map(int, c)), 7, (0, 0, 0), -1, cv2.LINE_AA)
+        cv2.circle(img, tuple(map(int, c)), 5, ANNOTATION_BGR, -1, cv2.LINE_AA)
     return cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 85])[1].tobytes()
 
 
-def figure_sheet(tiles: dict[str, bytes], *, columns: int = 4, tile_w: int = 320) -> np.ndarray:
-    images = []
-    for name, jpeg in sorted(tiles.items()):
-        img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
-        img = cv2.resize(img, (tile_w, int(img.shape[0] * tile_w / img.shape[1])))
-        cv2.putText(img, name, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(img, name, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
-        images.append(img)
-    h = max(i.shape[0] for i in images)
-    images += [np.zeros_like(images[0])] * (-len(images) % columns)
-    rows = [np.hstack([cv2.copyMakeBorder(i, 0, h - i.shape[0], 0, 0, cv2.BORDER_CONSTANT) for i in images[r:r + columns]])
-            for r in range(0, len(images), columns)]
-    return np.vstack(rows)
+def figure_sheet(tiles: dict[str, Tile], *, columns: int = 4, tile_w: int = TILE_W) -> np.ndarray:
+    """Tiles ``tile_w`` wide in rows of ``columns``, each under a label bar naming the object and its pick;
+    places left over in the last row are background, never a black tile."""
+    cells = [_tile(name, tile, tile_w) for name, tile in sorted(tiles.items())]
+    columns = max(1, min(columns, len(cells)))
+    cell_h = max(c.shape[0] for c in cells)
+    rows = -(-len(cells) // columns)
+    sheet = np.full((GUTTER + rows * (cell_h + GUTTER), GUTTER + columns * (tile_w + GUTTER), 3), SHEET_BGR, np.uint8)
+    for i, cell in enumerate(cells):
+        y, x = GUTTER + (i // columns) * (cell_h + GUTTER), GUTTER + (i % columns) * (tile_w + GUTTER)
+        sheet[y:y + cell.shape[0], x:x + tile_w] = cell
+    return sheet
+
+
+def _tile(name: str, tile: Tile, width: int) -> np.ndarray:
+    img = cv2.imdecode(np.frombuffer(tile.jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        img = np.full((width * 3 // 4, width, 3), SHEET_BGR, np.uint8)
+    img = cv2.resize(img, (width, round(img.shape[0] * width / img.shape[1])), interpolation=cv2.INTER_AREA)
+    label = np.full((LABEL_H, width, 3), LABEL_BGR, np.uint8)
+    baseline = LABEL_H - 11
+    cv2.putText(label, name, (10, baseline), FONT, 0.65, (255, 255, 255), 1, cv2.LINE_AA)  # drawn once
+    text = MARK_TEXT[tile.success]
+    (tw, _), _ = cv2.getTextSize(text, FONT, 0.55, 1)
+    cv2.circle(label, (width - tw - 28, LABEL_H // 2), 8, MARK_BGR[tile.success], -1, cv2.LINE_AA)
+    cv2.putText(label, text, (width - tw - 12, baseline), FONT, 0.55, MARK_BGR[tile.success], 1, cv2.LINE_AA)
+    return np.vstack([label, img])
 
 
 def k_sweep_plot(k_sweep: dict[str, Any], *, size: tuple[int, int] = (360, 260)) -> np.ndarray:
@@ -153,7 +187,7 @@ def _line_chart(xs: list[int], ys: list[float], title: str, size: tuple[int, int
     return img
 
 
-def write(out: Path, rows: list, res: dict[str, Any], tiles: dict[str, bytes]) -> dict[str, Path]:
+def write(out: Path, rows: list, res: dict[str, Any], tiles: dict[str, Tile]) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "results.json", "markdown": out / "results.md", "trials": out / "trials.jsonl"}
     paths["json"].write_text(json.dumps(res, indent=2, default=float))
