@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from reasoner_agent.oracle_flags import KEY_HELP, add_oracle_arguments, add_schedule_arguments, oracle_options
+from reasoner_agent.oracle_flags import (
+    KEY_HELP, add_method_argument, add_oracle_arguments, add_schedule_arguments, oracle_options,
+)
 from shared.cli_parser import CliParser
 from shared.errors import OracleGraspError, Stopped
 from shared.logs import setup_logging
@@ -18,11 +20,15 @@ examples:
   oracle-grasp reasoner --oracle openai --base-url http://gpu:8000/v1 --model meta-llama/Llama-3.2-11B-Vision-Instruct
   oracle-grasp reasoner --oracle ollama --base-url http://127.0.0.1:11434 --model llama3.2-vision
   oracle-grasp reasoner --oracle annotation --cameras overhead --continuous
+  oracle-grasp reasoner --method refined                  # requests that name no method get the refined one
   python -m reasoner_agent.oracles.fake_server --port 8000 --delay 0.93 &   # an LMM stand-in
   oracle-grasp reasoner --oracle openai --base-url http://127.0.0.1:8000/v1 --model fake-vision
 
 keys: frames oracle/camera/*/rgbd, requests oracle/request/*, grasps oracle/grasp/{camera}
 (query oracle/grasp/** for the latest of each camera), overlays oracle/viz/{camera}/grasp (JPEG).
+Several reasoners on one bus form a pool: each request is served by one of them (bids on
+oracle/pool/bid/*, claims on oracle/pool/claim/*, tokens oracle/pool/member/*); see
+`oracle-grasp pool status`.
 """ + KEY_HELP
 
 
@@ -31,12 +37,16 @@ def build_parser() -> argparse.ArgumentParser:
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_oracle_arguments(p)
     m = p.add_argument_group("method and serving")
+    add_method_argument(m, without=False)
     add_schedule_arguments(m)
     m.add_argument("--cameras", metavar="A,B", help="serve only these cameras (default: every camera)")
     m.add_argument("--continuous", action="store_true",
                    help="also run on the latest frame whenever idle (grasps with request_id \"\")")
     m.add_argument("--frame-wait", type=float, default=10.0, metavar="S",
                    help="seconds a request waits for its frame (default 10; a sooner deadline wins)")
+    m.add_argument("--capacity", type=int, default=1, metavar="N",
+                   help="requests served at once (default 1): what the LMM server sustains; the pool of reasoners "
+                        "on the bus sends each request to one of them, preferring the one with the most room")
     m.add_argument("--no-overlay", action="store_true", help="do not publish overlay JPEGs")
     m.add_argument("--ident", help="agent id in oracle/alive/reasoner/ID (default: host-pid)")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v debug)")
@@ -61,12 +71,15 @@ def _run(args: argparse.Namespace) -> int:
     from reasoner_agent.agent import ReasonerAgent, ReasonerConfig
     from reasoner_agent.method.config import MethodConfig
     from reasoner_agent.oracles import make_oracle
+    from reasoner_agent.pool import PoolConfig
     from reasoner_agent.prompts import load_prompts
 
     cameras = tuple(c.strip() for c in (args.cameras or "").split(",") if c.strip())
     config = ReasonerConfig(cameras=cameras, continuous=args.continuous, frame_wait_s=args.frame_wait,
                             overlay=not args.no_overlay, scene_hints=args.oracle == "annotation",
-                            method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight))
+                            method=MethodConfig(schedule=args.schedule, max_in_flight=args.max_in_flight,
+                                                method=args.method),
+                            pool=PoolConfig(capacity=args.capacity))
     prompts = load_prompts(args.prompts)
     settings = settings_from_args(args)
     oracle = make_oracle(args.oracle, **oracle_options(args))

@@ -125,9 +125,10 @@ def annotate_overlay(jpeg: bytes, hint: SceneHint) -> bytes:
 
 
 def figure_sheet(tiles: dict[str, Tile], *, columns: int = 4, tile_w: int = TILE_W) -> np.ndarray:
-    """Tiles ``tile_w`` wide in rows of ``columns``, each under a label bar naming the object and its pick;
-    places left over in the last row are background, never a black tile."""
-    cells = [_tile(name, tile, tile_w) for name, tile in sorted(tiles.items())]
+    """The tiles in their order, ``tile_w`` wide in rows of ``columns``, each under a label bar naming the object
+    and its pick (the overlay's own header fills the image's top); places left over in the last row are
+    background, never a black tile."""
+    cells = [_tile(name, tile, tile_w) for name, tile in tiles.items()]
     columns = max(1, min(columns, len(cells)))
     cell_h = max(c.shape[0] for c in cells)
     rows = -(-len(cells) // columns)
@@ -198,7 +199,7 @@ def write(out: Path, rows: list, res: dict[str, Any], tiles: dict[str, Tile]) ->
         cv2.imwrite(str(paths["k_sweep"]), k_sweep_plot(res["k_sweep"]))
     if tiles:
         paths["sheet"] = out / "figure-sheet.png"
-        cv2.imwrite(str(paths["sheet"]), figure_sheet(tiles))
+        cv2.imwrite(str(paths["sheet"]), figure_sheet(dict(sorted(tiles.items()))))
     return paths
 
 
