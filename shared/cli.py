@@ -19,7 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("shared.recording.cli:replay_main", "replay an MCAP log onto the bus"),
     "mcap": ("shared.recording.cli:mcap_main", "MCAP tools: info, recover, export"),
     "predict": ("reasoner_agent.predict", "run ORACLE-Grasp on image files"),
-    "command": ("shared.cell.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
+    "command": ("shared.clients.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
     "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
     "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
     # The application is a client (shared.cell.rereason); its entry point is the reasoner's, which runs the method

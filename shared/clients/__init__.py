@@ -1,2 +1,2 @@
 """Clients of a running cell: applications that join the bus and import
-``shared`` only (the live Foxglove view, ``view``)."""
+``shared`` only (the live Foxglove view, ``view``; the shell's ``command``)."""
