@@ -82,7 +82,7 @@ def test_figure_sheet_tiles_are_large_marked_and_never_black():
     assert w >= 480 and sheet.shape[1] == g + 4 * (w + g)
     tile_h = lh + 360  # 640x480 scaled to 480 wide
     assert sheet.shape[0] == g + 2 * (tile_h + g)
-    # sorted: bottle, frying pan, hammer, kettle | mug; each label bar carries its pick's mark
+    # in their order: mug, hammer, frying pan, kettle | bottle; each label bar carries its pick's mark
     def label(i):
         y, x = g + (i // 4) * (tile_h + g), g + (i % 4) * (w + g)
         return sheet[y:y + lh, x:x + w].reshape(-1, 3).astype(int)
@@ -90,8 +90,8 @@ def test_figure_sheet_tiles_are_large_marked_and_never_black():
     def has(pixels, colour):
         return bool((np.abs(pixels - colour).max(axis=1) < 30).any())
 
-    assert has(label(0), report.MARK_BGR[True]) and has(label(2), report.MARK_BGR[False])
-    assert has(label(1), report.MARK_BGR[None]) and not has(label(1), report.MARK_BGR[True])
+    assert has(label(0), report.MARK_BGR[True]) and has(label(1), report.MARK_BGR[False])
+    assert has(label(2), report.MARK_BGR[None]) and not has(label(2), report.MARK_BGR[True])
     # the free places of the last row are the sheet's background, not a black tile
     free = sheet[g + tile_h + g:, g + 1 * (w + g):]
     assert (free.reshape(-1, 3) == report.SHEET_BGR).all()
