@@ -112,6 +112,9 @@ def test_the_readme_by_hand_runs_from_the_shell(hand_cell):
     assert "hammer" in pick and "SUCCEEDED" in pick and len(pick.splitlines()) == 1
     assert re.fullmatch(r"home cmd-\w+: done\n", home)
     assert '"schema": "oracle.Grasp"' in outputs[4]
+    arm_log = (hand_cell.tmp / "agent-1.log").read_text()  # the arm says what it was told and when it is done
+    assert re.search(r"command reset \(object hammer, seed 3, id cmd-\w+\)\n", arm_log)
+    assert "home: at the overhead observe pose" in arm_log and "command reset \n" not in arm_log
 
 
 def test_pick_json_names_the_scene_it_reset(hand_cell):

@@ -128,6 +128,7 @@ def test_recover_on_a_complete_file_copies_nothing(tmp_path, capsys):
     out = capsys.readouterr()
     assert out.out.strip().splitlines() == [f"{path} is complete and indexed: it needs no recovery "
                                             "(-o OUT rewrites it all the same)"]
+    assert "complete" not in out.err  # said once, not again in the log
     assert sorted(p.name for p in tmp_path.iterdir()) == ["done.mcap"]
 
 
@@ -207,3 +208,24 @@ def test_the_readme_installs_quietly_but_keeps_errors():
     text = (REPO / "README.md").read_text()
     installs = re.findall(r"pip install [^&\n]*", text.split("## What the cell is")[0])
     assert installs and all(" -qq " in f" {cmd} " for cmd in installs), installs
+
+
+def test_recover_says_what_it_did_once(tmp_path):
+    from shared import codec
+    from shared.messages import ArmState, Header
+    from shared.recording.writer import RecordingWriter, WriterConfig
+
+    path = tmp_path / "cut.mcap"
+    writer = RecordingWriter(WriterConfig(path=path))
+    for i in range(5):
+        msg = ArmState(header=Header(seq=i), arm="panda", q=(0.0,) * 7)
+        writer.write("oracle/arm/panda/state", codec.encode(msg), encoding=codec.zenoh_encoding(msg),
+                      log_time_ns=T0 + i, publish_time_ns=T0 + i)
+    writer.flush_now()
+    active = tmp_path / "cut.mcap.active"
+    data = active.read_bytes()
+    writer.close()
+    active.write_bytes(data)  # as a crash leaves it: no footer
+    done = cli("mcap", "recover", str(active))
+    assert done.returncode == 0, done.stderr
+    assert (done.stdout + done.stderr).count("5 messages on 1 channels") == 1, done
