@@ -20,11 +20,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "mcap": ("shared.recording.cli:mcap_main", "MCAP tools: info, recover, export"),
     "predict": ("reasoner_agent.predict", "run ORACLE-Grasp on image files"),
     "command": ("shared.clients.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
-    "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
-    "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
-    # The application is a client (shared.cell.rereason); its entry point is the reasoner's, which runs the method
-    # in process: dispatched by name, so shared imports no agent.
-    "rereason": ("reasoner_agent.rereason", "run the method again on recorded frames, compare the grasps"),
+    "demo": ("shared.clients.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
+    "eval": ("shared.clients.evaluate", "reproduce the paper's tables on the simulated object library"),
+    "rereason": ("shared.clients.rereason.run", "run the method again on recorded frames, compare the grasps"),
     "view": ("shared.clients.view_cli", "serve the cell live to Foxglove over its WebSocket protocol"),
 }
 

@@ -17,8 +17,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from shared.annotations import AnnotationError, _compiled, project_annotations, wrap_half_turn
+from shared.annotations import AnnotationError, _compiled, project_annotations
+
 from shared.messages import FrameRef, GraspAnnotation, Header, Intrinsics, Pose, SimModel
+from shared.projection import wrap_half_turn
 
 W, H = 320, 240
 HALF = (0.06, 0.03, 0.02)  # box half sizes (m)

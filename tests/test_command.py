@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pytest
 
-from shared.cell.launcher import free_port
+from shared.clients.launcher import free_port
 from shared.keys import Keys
 from shared.session import ZenohSettings, open_session
-from tests.conftest import REPO, agent_env
 from tests.helpers.inbox import Inbox
+from tests.helpers.processes import REPO, agent_env
 
 BIN = Path(sys.executable).parent
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 
 def demo(*args: str, **kw) -> subprocess.Popen:
@@ -74,7 +74,7 @@ def test_ctrl_c_stops_every_agent(tmp_path):
 
 
 def test_file_names_need_no_quotes():
-    from shared.cell.demo import file_name_part, plural
+    from shared.clients.demo import file_name_part, plural
 
     assert file_name_part("frying pan") == "frying-pan" and file_name_part("toothpaste  tube") == "toothpaste-tube"
     assert (plural(1, "pick"), plural(3, "pick")) == ("1 pick", "3 picks")

@@ -10,10 +10,11 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from shared.clients.launcher import free_port
 from shared.errors import ConfigError
 from shared.session import ZenohSettings, build_config, open_session
-from tests.conftest import REPO, free_port
 from tests.helpers.inbox import Inbox
+from tests.helpers.processes import REPO
 
 CONFIGS = sorted((REPO / "deploy").glob("*.json5"))
 

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from reasoner_agent.method.pipeline import predict_grasp
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from reasoner_agent.overlay import (
     FAILURE_RGB, GRASP_RGB, REFINED_RGB, SUCCESS_RGB, PickVerdict, header_lines, object_region, overlay_jpeg,
     plan_layout, render_overlay,

@@ -18,8 +18,8 @@ from arm_agent.world import World
 from camera_agent.render import RenderConfig, SceneRenderer, load_model
 from shared import codec
 from shared.messages import SimModel
-from tests.conftest import REPO, agent_env
 from tests.helpers.object_files import GREEN_BGR, HALF, ORANGE_BGR, write_block_mesh, write_block_mjcf
+from tests.helpers.processes import REPO, agent_env
 
 
 @pytest.fixture
@@ -127,9 +127,9 @@ def test_unknown_scanned_object_lists_the_library():
 
 
 def _truth_pick(name: str, seed: int):
-    from tests.test_pick import pick, ready_cell, truth_grasp
+    from tests.test_pick import pick, ready_workcell, truth_grasp
 
-    cell = ready_cell(name, seed=seed)
+    cell = ready_workcell(name, seed=seed)
     return pick(cell, truth_grasp(cell))
 
 

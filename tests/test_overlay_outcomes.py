@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from reasoner_agent.method.pipeline import predict_grasp
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from reasoner_agent.overlay import SUCCESS_RGB, header_lines
 from reasoner_agent.overlay_outcomes import PickOutcomes, verdict_of
 from shared.messages import GraspOptions, Header, PickResult

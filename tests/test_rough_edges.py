@@ -11,7 +11,7 @@ import threading
 
 import pytest
 
-from shared.cell.launcher import free_port
+from shared.clients.launcher import free_port
 from shared.cli import COMMANDS, main as cli_main
 from shared.errors import ConfigError
 from shared.session import ZenohSettings
@@ -166,7 +166,7 @@ def test_eval_checks_object_names_before_starting(tmp_path):
 
 
 def test_object_names_as_typed():
-    from shared.cell.object_names import resolve_object, resolve_objects
+    from shared.clients.object_names import resolve_object, resolve_objects
 
     library = ["mug", "frying pan", "toothpaste tube"]
     assert resolve_objects("mug, Frying_Pan,toothpaste-tube", library) == ["mug", "frying pan", "toothpaste tube"]

@@ -17,18 +17,19 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
-from shared.annotations import SceneHint, pixel_to_camera, project_annotations
-from shared.cell import report
-from shared.cell.client import CellClient, StepTimeout
-from shared.cell.demo import OUTCOME_OVERLAY_S, add_cell_arguments, cell_options, cell_specs, default_out
-from shared.cell.launcher import AgentDied, Cell, interrupt_on_sigterm
-from shared.cell.metrics import axis_error_deg, closest
-from shared.cell.object_names import arm_library, resolve_objects
-from shared.cell.progress import Progress
+from shared.annotations import SceneHint, project_annotations
 from shared.cli_parser import CliParser
+from shared.clients import report
+from shared.clients.client import StepTimeout, WorkcellClient
+from shared.clients.demo import OUTCOME_OVERLAY_S, add_workcell_arguments, default_out, workcell_options, workcell_specs
+from shared.clients.launcher import AgentDied, ProcessGroup, interrupt_on_sigterm
+from shared.clients.metrics import axis_error_deg, closest
+from shared.clients.object_names import arm_library, resolve_objects
+from shared.clients.progress import Progress
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.messages import METHODS, REFINEMENTS, Grasp, GraspOptions, SimModel, SimState, replace
+from shared.projection import pixel_to_camera
 from shared.session import AgentRuntime
 
 # The paper's ablations (Table 2: w/o GR, w/o OR, w/o BE; Table 1: w/o SCP).
@@ -98,7 +99,7 @@ def variants(ablation: bool, k_sweep: bool, *, method: str = "paper") -> dict[st
     return {name: replace(o, method=method) for name, o in out.items()}
 
 
-def run_scene(client: CellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
+def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
               sheet: dict[str, report.Tile], *, method: str = "paper") -> list[Trial]:
     scene = client.reset(object_name=obj, seed=seed)
     ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
@@ -144,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "colour and depth (with --ablation, each left out in turn)")
     p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
     p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
-    add_cell_arguments(p)
+    add_workcell_arguments(p)
     p.set_defaults(realtime=0.0)
     return p
 
@@ -158,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or default_out("eval")
     interrupt_on_sigterm()
     try:
-        opts = cell_options(args, log_dir=out / "logs")
+        opts = workcell_options(args, log_dir=out / "logs")
         library = arm_library()
         objects = resolve_objects(args.objects, library)  # before anything starts
     except OracleGraspError as exc:
@@ -169,9 +170,9 @@ def main(argv: list[str] | None = None) -> int:
     sheet: dict[str, report.Tile] = {}
     start = time.monotonic()
     try:
-        with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
-                AgentRuntime(role="eval", settings=cell.settings, handle_signals=False) as rt:
-            client = CellClient(rt, watchdog=cell.check)
+        with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as group, \
+                AgentRuntime(role="eval", settings=group.settings, handle_signals=False) as rt:
+            client = WorkcellClient(rt, watchdog=group.check)
             client.latest_state(timeout_s=60)
             progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
             for i, obj in enumerate(objects):

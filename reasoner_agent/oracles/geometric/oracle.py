@@ -1,12 +1,12 @@
 """The geometric oracle: both questions answered from the pixels alone, so the
 cell runs end to end with no network and no weights.
 
-It finds the principal object (:mod:`~reasoner_agent.oracles.segmentation`),
+It finds the principal object (:mod:`~reasoner_agent.oracles.geometric.segmentation`),
 its handle-like part or the stable centre of its body
-(:mod:`~reasoner_agent.oracles.shape`), and answers a GRP with a cell that
+(:mod:`~reasoner_agent.oracles.geometric.shape`), and answers a GRP with a cell that
 shows that grasp region: by default, as an LMM that sees the part picks,
 one of the cells holding a fair share of it, chosen along its axis with the
-pick's number (:mod:`~reasoner_agent.oracles.along_part`), so the centres of
+pick's number (:mod:`~reasoner_agent.oracles.geometric.along_part`), so the centres of
 a run spread along the part; with ``picks="best-share"``, the cell holding
 the most of it every time.
 
@@ -34,11 +34,11 @@ from typing import Generic, TypeVar
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
-from reasoner_agent.oracles.segmentation import SegmentationConfig, resize_to, work_scale, work_size
-from reasoner_agent.oracles.shape import ObjectShape, analyse
-from reasoner_agent.oracles.wording import describe_shape, explain_pick
+from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
+from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, resize_to, work_scale, work_size
+from reasoner_agent.oracles.geometric.shape import ObjectShape, analyse
+from reasoner_agent.oracles.geometric.wording import describe_shape, explain_selection
 from shared.errors import ConfigError
 
 MAX_MEAN_GREY_DIFFERENCE = 12.0  # a view and a warped source closer than this show the same frame
@@ -144,7 +144,7 @@ class GeometricOracle:
         _check_rgb(image, "image")
         return describe_shape(self._source(image, None, np.array([[1.0, 0, 0], [0, 1.0, 0]])).shape)
 
-    def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
+    def select_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
         """A cell of ``view`` that shows the grasp region (see the module docstring).
         Raises ValueError when ``view.raw`` is not (H, W, 3) uint8."""
         started = time.perf_counter()
@@ -162,7 +162,7 @@ class GeometricOracle:
             target = found.peak or ((found.heat.shape[1] - 1) / 2.0, (found.heat.shape[0] - 1) / 2.0)
             cell = int(np.argmin(np.linalg.norm(cells.mean(axis=1) - np.asarray(target), axis=1)))
             share = 0.0
-        explanation = explain_pick(found.shape, share=share, in_view=in_view)
+        explanation = explain_selection(found.shape, share=share, in_view=in_view)
         return CellAnswer(cell=cell, explanation=explanation, raw_reply=f"GRID_CELL: {cell}\nEXPLANATION: {explanation}",
                           wait_s=time.perf_counter() - started)
 

@@ -5,7 +5,7 @@ point ``p_camera``. Two grasps on one frame are compared by the distance
 between their refined pixels (px), between their points (mm; both need a
 depth), and the angle between their axes (degrees, in [0, 90]). Where the
 frame shows a simulated scene, both are scored against its annotations
-with the eval's metrics (:func:`shared.cell.evaluate.score`).
+with the eval's metrics (:func:`shared.clients.evaluate.score`).
 """
 
 from __future__ import annotations
@@ -16,10 +16,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from shared.annotations import AnnotationError, project_annotations
-from shared.cell.evaluate import score
-from shared.cell.metrics import axis_error_deg, mae, mean_std, rmse
-from shared.cell.rereason.recorded import Job, Scene
+from shared.clients.evaluate import score
+from shared.clients.metrics import axis_error_deg, mae, mean_std, rmse
+from shared.clients.rereason.recorded import Job
 from shared.messages import Grasp
+from shared.scene_state import WorldSnapshot
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -76,7 +77,7 @@ class Row:
         return {**asdict(self), "status_change": self.status_change}
 
 
-def side(grasp: Grasp | None, scene: Scene | None) -> Side:
+def side(grasp: Grasp | None, scene: WorldSnapshot | None) -> Side:
     """The table's view of ``grasp``, scored against ``scene``'s annotations when there is one."""
     if grasp is None:
         return Side(status="missing", error="no grasp was recorded for this request")
@@ -90,7 +91,7 @@ def side(grasp: Grasp | None, scene: Scene | None) -> Side:
                 method=grasp.method, **errors)
 
 
-def _errors(grasp: Grasp, scene: Scene | None) -> dict:
+def _errors(grasp: Grasp, scene: WorldSnapshot | None) -> dict:
     if scene is None:
         return {}
     try:
@@ -101,7 +102,7 @@ def _errors(grasp: Grasp, scene: Scene | None) -> dict:
     return {"pos_err_mm": trial.pos_err_mm, "nrmse_x100": trial.nrmse_x100, "ori_err_deg": trial.ori_err_deg}
 
 
-def compare(job: Job, new: Grasp | None, scene: Scene | None, *, recording: str, note: str = "") -> Row:
+def compare(job: Job, new: Grasp | None, scene: WorldSnapshot | None, *, recording: str, note: str = "") -> Row:
     """The row of one request: its recorded grasp against ``new`` (None: not re-reasoned, ``note`` says why)."""
     rec, now = side(job.grasp, scene), side(new, scene) if new is not None else Side(status="skipped", error=note)
     moved = {}
