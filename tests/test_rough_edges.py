@@ -15,7 +15,7 @@ from shared.clients.launcher import free_port
 from shared.cli import COMMANDS, main as cli_main
 from shared.errors import ConfigError
 from shared.session import ZenohSettings
-from tests.conftest import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env
 
 T0 = 1_765_000_000 * 1_000_000_000
 
