@@ -95,6 +95,13 @@ def test_every_stream_is_advertised_with_foxglove_schemas_and_decodes(bus):
             channel = state_seen.channels[topic]
             assert (channel["schemaName"], channel["encoding"]) == (schema, encoding), topic
         assert view.stats.converted.malformed >= 1  # the garbage grasp: counted, and the view went on
+        # A viewer that connects between picks gets the last grasp and plan at once, with nothing new put.
+        latched = {"/oracle/grasp/overhead/annotations", "/oracle/grasp/overhead/pose",
+                   "/oracle/arm/panda/trajectory/plan"}
+        with FoxgloveClient(f"ws://127.0.0.1:{view.port}", topics=latched) as late:
+            late_seen = late.wait_for(lambda s: latched <= set(s.messages))
+        assert late_seen.messages["/oracle/grasp/overhead/pose"][0].message.pose.position.z == \
+            pytest.approx(grasp.p_camera[2])
 
     got = {topic: items[-1].message for topic, items in state_seen.messages.items()}
     raw = got["/oracle/camera/overhead/rgbd/rgb"]

@@ -10,7 +10,11 @@ skips to each stream's newest sample. Images are limited to
 ``max_image_rate_hz`` per key before they are decoded. The server keeps up to
 ``backlog`` messages per viewer and drops the oldest for one that reads too
 slowly (the SDK's per-client queue): a viewer that stalls or vanishes costs
-the cell nothing. A key whose topics no viewer subscribes to is not decoded.
+the cell nothing. A stream whose topics no viewer subscribes to is not
+decoded. What events show as (a grasp's annotations and pose, a plan) is
+latched: a viewer that subscribes gets the latest one at once, so the first
+grasp is not lost while its new topic is being advertised, and a viewer that
+connects between picks sees the last one.
 """
 
 from __future__ import annotations
@@ -20,21 +24,24 @@ import threading
 import time
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import foxglove
 import zenoh
 
 from shared import codec
-from shared.clients.mailbox import BusSample, Mailbox
+from shared.clients.mailbox import BusSample, Mailbox, is_stream
 from shared.errors import ConfigError
 from shared.foxglove_bridge.channels import Channels
-from shared.foxglove_bridge.topics import ConvertStats, sample_outputs
+from shared.foxglove_bridge.topics import LOG_TOPIC, TF_TOPIC, ConvertStats, sample_outputs
 from shared.keys import Keys
 from shared.messages import RgbdFrame, SimModel, SimState, Trajectory
 from shared.recording.filters import FirstMatch, KeyFilter, without_covered
 
 log = logging.getLogger("oracle.view")
 DEFAULT_PORT = 8765
+# Shared by many keys (the latest one says little) or a history (a line sent again is a line twice).
+UNLATCHED_TOPICS = frozenset({TF_TOPIC, LOG_TOPIC})
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -76,17 +83,22 @@ class ViewStats:
 
 
 class _Viewers:
-    """The server's listener: which viewers are subscribed, for the status line."""
+    """The server's listener: which viewers are subscribed (for the status line),
+    and which topics were just subscribed to (for the latched messages)."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, on_change: Callable[[], None]) -> None:
         self._lock = threading.Lock()
         self._subscriptions: Counter = Counter()  # client id → channels subscribed
+        self._new_topics: set[str] = set()
+        self._on_change = on_change
 
     def on_subscribe(self, client, channel) -> None:
         with self._lock:
             if not self._subscriptions[client.id]:
                 log.info("a viewer (client %d) subscribed, first to %s", client.id, channel.topic)
             self._subscriptions[client.id] += 1
+            self._new_topics.add(channel.topic)
+        self._on_change()
 
     def on_unsubscribe(self, client, channel) -> None:
         with self._lock:
@@ -98,6 +110,11 @@ class _Viewers:
     def count(self) -> int:
         with self._lock:
             return len(self._subscriptions)
+
+    def take_new_topics(self) -> set[str]:
+        with self._lock:
+            topics, self._new_topics = self._new_topics, set()
+        return topics
 
 
 class View:
@@ -116,7 +133,8 @@ class View:
         self._mailbox = Mailbox()
         self._context = foxglove.Context()
         self._channels = Channels(self._context)
-        self._viewers = _Viewers()
+        self._viewers = _Viewers(on_change=self._mailbox.wake)
+        self._latched: dict[str, tuple[Any, int]] = {}  # topic → (latest event message, its log time)
         self._topics: dict[str, set[str]] = {}  # key → the topics it showed as
         self._next_image: dict[str, float] = {}
         self._period_s = 1.0 / config.max_image_rate_hz if config.max_image_rate_hz else 0.0
@@ -197,6 +215,9 @@ class View:
         while not self._stopping.is_set():
             for sample in self._mailbox.take(timeout_s=0.5):
                 self._show(sample)
+            for topic in self._viewers.take_new_topics() & set(self._latched):
+                message, log_time_ns = self._latched[topic]
+                self._channels.log(topic, message, log_time_ns=log_time_ns)
             if time.monotonic() >= next_status:
                 next_status += self.config.status_interval_s
                 self._log_status()
@@ -209,7 +230,7 @@ class View:
                 self.stats.rate_limited[sample.key] += 1
                 return
             known = self._topics.get(sample.key)
-            if known and not self._channels.watched(known):
+            if known and is_stream(sample.encoding) and not self._channels.watched(known):
                 self.stats.unwatched[sample.key] += 1
                 return
             outputs = sample_outputs(sample.key, sample.encoding, sample.payload,
@@ -227,12 +248,15 @@ class View:
 
     def _log(self, sample: BusSample, outputs: list) -> None:
         topics = self._topics.setdefault(sample.key, set())
+        latch = not is_stream(sample.encoding)
         for topic, message in outputs:
             if not self.config.depth and topic.endswith("/depth"):
                 continue
             self._channels.log(topic, message, log_time_ns=sample.receive_time_ns)
             self.stats.converted.exported[topic] += 1
             topics.add(topic)
+            if latch and topic not in UNLATCHED_TOPICS:
+                self._latched[topic] = (message, sample.receive_time_ns)
 
     def _due(self, sample: BusSample) -> bool:
         """Images at most ``max_image_rate_hz`` per key, on a grid that tolerates a camera's jitter."""
