@@ -96,7 +96,7 @@ def test_every_stream_is_advertised_with_foxglove_schemas_and_decodes(bus):
             assert (channel["schemaName"], channel["encoding"]) == (schema, encoding), topic
         assert view.stats.converted.malformed >= 1  # the garbage grasp: counted, and the view went on
         # A viewer that connects between picks gets the last grasp and plan at once, with nothing new put.
-        latched = {"/oracle/grasp/overhead/annotations", "/oracle/grasp/overhead/pose",
+        latched = {"/oracle/grasp/overhead/annotations", "/oracle/grasp/overhead/pose", "/oracle/viz/overhead/grasp",
                    "/oracle/arm/panda/trajectory/plan"}
         with FoxgloveClient(f"ws://127.0.0.1:{view.port}", topics=latched) as late:
             late_seen = late.wait_for(lambda s: latched <= set(s.messages))
@@ -323,3 +323,36 @@ def wait_until(condition, timeout_s: float = 10.0) -> None:
         if time.monotonic() > deadline:
             raise TimeoutError("condition not met in time")
         time.sleep(0.01)  # polling a counter the server updates; no event to wait on
+
+
+@pytest.mark.slow
+def test_a_running_cell_shows_in_foxglove(tmp_path):
+    """The real agents (router, arm, camera, reasoner as processes), one pick, seen through the view."""
+    from shared.clients.client import WorkcellClient
+    from shared.clients.demo import WorkcellOptions, workcell_specs
+    from shared.clients.launcher import ProcessGroup
+    from shared.session import AgentRuntime
+
+    opts = WorkcellOptions(realtime=0, log_dir=tmp_path / "logs")
+    # Not the 60-100 Hz joints and transforms: a Python viewer on a loaded machine would lag behind them, and the
+    # server would drop its oldest messages, events included (the fast tests check those topics).
+    wanted = {"/oracle/camera/overhead/rgbd/rgb", "/oracle/grasp/overhead/annotations", "/oracle/grasp/overhead/pose",
+              "/oracle/viz/overhead/grasp", "/oracle/arm/panda/trajectory/plan", "/oracle/arm/panda/trajectory/path",
+              "/scene", "/log"}
+    with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as group, \
+            AgentRuntime(role="viewer", settings=group.settings, handle_signals=False) as rt, \
+            View(rt.session, config=ViewConfig(port=0, scene=True), keys=rt.keys) as view:
+        # Connect once the streams' topics exist, as a person opening Foxglove on a running cell would.
+        wait_until(lambda: view.stats.converted.exported["/oracle/camera/overhead/rgbd/rgb"] > 0, timeout_s=60)
+        with FoxgloveClient(f"ws://127.0.0.1:{view.port}", topics=wanted) as viewer:
+            result, grasp = WorkcellClient(rt).pick()
+            seen = viewer.wait_for(lambda s: wanted <= set(s.messages) and any(
+                item.message.message.startswith("pick ") for item in s.messages["/log"]), timeout_s=60)
+    assert grasp is not None and grasp.status == "ok"
+    rgb = seen.messages["/oracle/camera/overhead/rgbd/rgb"][-1].message
+    assert (rgb.width, rgb.height, rgb.encoding) == (640, 480, "rgb8")
+    annotations = seen.messages["/oracle/grasp/overhead/annotations"][-1].message
+    assert (annotations.circles[1].position.x, annotations.circles[1].position.y) == pytest.approx(grasp.refined_pixel)
+    lines = [item.message.message for item in seen.messages["/log"]]
+    assert any(line.startswith(f"pick {result.status}") for line in lines)
+    assert len(seen.messages["/oracle/arm/panda/trajectory/path"][-1].message.entities[0].lines[0].points) > 10

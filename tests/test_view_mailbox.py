@@ -36,5 +36,5 @@ def test_take_wakes_on_a_put_from_another_thread():
 
 
 def test_what_counts_as_a_stream():
-    assert is_stream(FRAME) and is_stream("image/jpeg")
-    assert not is_stream(GRASP) and not is_stream("application/octet-stream")
+    assert is_stream(FRAME)
+    assert not is_stream(GRASP) and not is_stream("image/jpeg") and not is_stream("application/octet-stream")

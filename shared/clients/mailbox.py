@@ -1,10 +1,11 @@
 """Bus samples handed from Zenoh's threads to one worker without ever blocking them.
 
-Streams (frames, states, overlays) keep only the newest sample of each key: a
-worker that falls behind skips to the latest instead of queueing, so it costs
-the bus nothing and shows what is current. Events (grasps, plans, results,
-commands, models) queue, up to ``event_depth`` per key, oldest dropped first:
-each one is worth showing, and they come a few a second.
+Streams (frames, arm and sim states) keep only the newest sample of each key:
+a worker that falls behind skips to the latest instead of queueing, so it
+costs the bus nothing and shows what is current. Events (grasps and their
+overlays, plans, results, commands, models) queue, up to ``event_depth`` per
+key, oldest dropped first: each one is worth showing, and they come a few a
+second.
 """
 
 from __future__ import annotations
@@ -30,9 +31,10 @@ class BusSample:
 
 
 def is_stream(encoding: str) -> bool:
-    """Frames, states and plain images (the overlays): only the newest matters."""
+    """Frames and states: only the newest matters. Anything else (an overlay
+    JPEG, one per grasp, included) is an event."""
     parsed = codec.parse_encoding(encoding)
-    return parsed[0] in STREAM_SCHEMAS if parsed else encoding.startswith("image/")
+    return parsed is not None and parsed[0] in STREAM_SCHEMAS
 
 
 class Mailbox:

@@ -11,8 +11,8 @@ skips to each stream's newest sample. Images are limited to
 ``backlog`` messages per viewer and drops the oldest for one that reads too
 slowly (the SDK's per-client queue): a viewer that stalls or vanishes costs
 the cell nothing. A stream whose topics no viewer subscribes to is not
-decoded. What events show as (a grasp's annotations and pose, a plan) is
-latched: a viewer that subscribes gets the latest one at once, so the first
+decoded. What events show as (a grasp's annotations, pose and overlay, a
+plan) is latched: a viewer that subscribes gets the latest one at once, so the first
 grasp is not lost while its new topic is being advertised, and a viewer that
 connects between picks sees the last one.
 """
