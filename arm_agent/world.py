@@ -26,7 +26,7 @@ from arm_agent.scene import (CAMERAS, OBJECT_BODY, OBJECT_JOINT, TABLE_TOP_Z, Sc
                              draw_scene, overhead_view_box, robot_mjcf_path)
 from shared.annotations import pose_matrix
 from shared.errors import ConfigError
-from shared.messages import GraspAnnotation, Header, Pose, SimModel, SimState
+from shared.messages import GraspAnnotation, Header, Pose, SimModel, SimState, replace
 
 __all__ = ["CAMERAS", "OBJECT_BODY", "OBJECT_JOINT", "OBSERVE_Q", "TABLE_TOP_Z", "Scene", "World", "WorldConfig",
            "annotation_to_world", "build_spec", "draw_scene", "load_world_mjcf", "overhead_view_box",
@@ -46,8 +46,7 @@ def annotation_to_world(grasp: GraspAnnotation, pose: Pose) -> GraspAnnotation:
     R, p = pose_matrix(pose)
     center = R @ np.asarray(grasp.center) + p
     axis = R @ np.asarray(grasp.axis)
-    return GraspAnnotation(center=tuple(float(v) for v in center), axis=tuple(float(v) for v in axis),
-                           width_m=grasp.width_m, label=grasp.label)
+    return replace(grasp, center=tuple(float(v) for v in center), axis=tuple(float(v) for v in axis))
 
 
 class World:

@@ -36,6 +36,7 @@ if TYPE_CHECKING:
 # for its types alone and should not pay for a physics engine it never runs.
 
 MODEL_CACHE_SIZE = 4  # compiled scenes kept, by model_id (a scene is ~ a few MB)
+VISIBLE_GROUPS = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # geom groups MuJoCo's renderer draws by default
 
 
 class AnnotationError(OracleGraspError):
@@ -46,13 +47,21 @@ class AnnotationError(OracleGraspError):
 @dataclass(frozen=True, kw_only=True)
 class PixelAnnotation:
     """A ground-truth grasp seen in the original image: centre (u, v) in pixels,
-    axis angle (rad, x right, y down) in [−π/2, π/2), depth of the centre (m)."""
+    axis angle (rad, x right, y down) in [−π/2, π/2), depth of the centre (m,
+    inside the part). ``surface_depth_m`` is the depth of the surface the
+    camera sees at (u, v) (what an annotator reads off the depth image where
+    they clicked; 0 when the ray meets nothing). ``length_px`` is the part's
+    length along the axis in the image (0 when the library gives none);
+    ``symmetric`` parts have an angle that says nothing (any axis will do)."""
 
     u: float
     v: float
     angle_rad: float
     depth_m: float = 0.0
     label: str = ""
+    surface_depth_m: float = 0.0
+    length_px: float = 0.0
+    symmetric: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -148,15 +157,19 @@ def project_annotations(sim: SimModel, qpos: np.ndarray, frame: FrameRef) -> Sce
         R_world_obj = scene.data.xmat[scene.body_id].reshape(3, 3).copy()
         p_world_obj = scene.data.xpos[scene.body_id].copy()
         surface_world = _posed_points(scene)
-    camera = _Camera(frame)
-    annotations = []
-    for ann in sim.annotations:
-        centre_world = p_world_obj + R_world_obj @ np.asarray(ann.center, dtype=float)
-        axis_world = R_world_obj @ np.asarray(ann.axis, dtype=float)
-        projected = camera.project_axis(centre_world, axis_world)
-        if projected is not None:
-            u, v, angle, depth = projected
-            annotations.append(PixelAnnotation(u=u, v=v, angle_rad=angle, depth_m=depth, label=ann.label))
+        camera = _Camera(frame)
+        annotations = []
+        for ann in sim.annotations:
+            centre_world = p_world_obj + R_world_obj @ np.asarray(ann.center, dtype=float)
+            axis_world = R_world_obj @ np.asarray(ann.axis, dtype=float)
+            projected = camera.project_axis(centre_world, axis_world)
+            if projected is not None:
+                u, v, angle, depth = projected
+                half = 0.5 * ann.length_m * axis_world
+                annotations.append(PixelAnnotation(
+                    u=u, v=v, angle_rad=angle, depth_m=depth, label=ann.label, symmetric=ann.symmetric,
+                    surface_depth_m=camera.surface_depth(scene, u, v),
+                    length_px=camera.image_length(centre_world - half, centre_world + half)))
     return SceneHint(
         annotations=annotations,
         object_diameter_px=camera.enclosing_diameter(surface_world),
@@ -208,6 +221,25 @@ class _Camera:
         dv = self.f[1] * (dy * z - y * dz) / z**2
         u, v = self.f * np.array([x, y]) / z + self.c
         return float(u), float(v), wrap_half_turn(np.arctan2(dv, du)), float(z)
+
+    def surface_depth(self, scene: _CompiledScene, u: float, v: float) -> float:
+        """z-depth (m) of the first visible surface along the ray through pixel (u, v);
+        0 when it meets none. Called with ``scene.lock`` held, after mj_kinematics."""
+        import mujoco
+
+        ray_cv = np.array([(u - self.c[0]) / self.f[0], (v - self.c[1]) / self.f[1], 1.0])
+        ray_world = self.R_cv_world.T @ ray_cv  # z-component 1 in the camera: the distance is the z-depth
+        hit = np.zeros(1, np.int32)
+        # Groups 0-2 are what the renderer draws; mj_ray skips transparent geoms itself.
+        z = mujoco.mj_ray(scene.model, scene.data, self.p_world_cam, ray_world, VISIBLE_GROUPS, 1, -1, hit)
+        return float(z) if z > 0.0 else 0.0
+
+    def image_length(self, a_world: np.ndarray, b_world: np.ndarray) -> float:
+        """Pixel distance between the projections of two world points (0 if one is behind)."""
+        pa, pb = self.to_camera(a_world), self.to_camera(b_world)
+        if pa[2] <= 1e-6 or pb[2] <= 1e-6:
+            return 0.0
+        return float(np.linalg.norm(self.f * (pa[:2] / pa[2] - pb[:2] / pb[2])))
 
     def enclosing_diameter(self, p_world: np.ndarray) -> float:
         """Diameter (px) of the smallest circle around the projections of the

@@ -344,12 +344,16 @@ class SimState:
 @dataclass(frozen=True, kw_only=True)
 class GraspAnnotation:
     """A human-like grasp in the object frame: centre (m), closing-free axis
-    (unit vector along the part the hand wraps), opening width (m)."""
+    (unit vector along the part the hand wraps), opening width (m), the
+    part's length along the axis (m; 0 = not given). A ``symmetric`` part
+    (a round cap) can be taken from any direction: its axis says nothing."""
 
     center: Vec3
     axis: Vec3
     width_m: float
     label: str = ""
+    length_m: float = 0.0
+    symmetric: bool = False
 
 
 @message

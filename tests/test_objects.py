@@ -175,7 +175,7 @@ def test_every_annotation_is_pickable_top_down(world, name, seed):
 
 
 def test_a_part_coloured_from_outside_the_palette_or_an_object_with_nothing_to_touch_is_refused():
-    hold = (grasp("g", (0.0, 0.0, 0.01), 0.02),)
+    hold = (grasp("g", (0.0, 0.0, 0.01), 0.02, length_m=0.05),)
     with pytest.raises(ValueError, match=r"colours \['red'\] missing from its palette"):
         ObjectSpec(name="x", description="d", grasps=hold, palette={"blue": (0.0, 0.0, 1.0, 1.0)},
                    parts=(box("red", half=(0.01, 0.01, 0.01), pos=(0.0, 0.0, 0.01), mass=0.1),))

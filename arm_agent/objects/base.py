@@ -116,12 +116,13 @@ class ObjectSpec:
             part.add_to(body, palette[part.colour])
 
 
-def grasp(label: str, center: Vec3, width_m: float, axis: Vec3 = (1.0, 0.0, 0.0)) -> GraspAnnotation:
-    """A grasp annotation in the object frame (axis normalised)."""
+def grasp(label: str, center: Vec3, width_m: float, axis: Vec3 = (1.0, 0.0, 0.0), *, length_m: float,
+          symmetric: bool = False) -> GraspAnnotation:
+    """A grasp annotation in the object frame (axis normalised); ``length_m`` the part's length along it."""
     a = np.asarray(axis, dtype=float)
     a = a / np.linalg.norm(a)
     return GraspAnnotation(center=tuple(float(c) for c in center), axis=tuple(float(c) for c in a),
-                           width_m=float(width_m), label=label)
+                           width_m=float(width_m), label=label, length_m=float(length_m), symmetric=symmetric)
 
 
 def box(colour: str, *, half: Vec3, pos: Vec3, mass: float) -> Part:

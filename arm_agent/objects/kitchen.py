@@ -17,7 +17,7 @@ MUG = ObjectSpec(
         *polyline("body", radius=0.007, mass=0.035,
                   points=((0.035, 0, 0.075), (0.066, 0, 0.075), (0.066, 0, 0.022), (0.035, 0, 0.022))),
     ),
-    grasps=(grasp("handle", (0.066, 0.0, 0.045), 0.014),),
+    grasps=(grasp("handle", (0.066, 0.0, 0.045), 0.014, length_m=0.045),),
     palette={"body": (0.80, 0.15, 0.15, 1.0), "inside": (0.35, 0.06, 0.06, 1.0)},
 )
 
@@ -28,7 +28,7 @@ FRYING_PAN = ObjectSpec(
         *vessel("pan", "coating", radius=0.11, height=0.04, wall=0.01, mass=0.3),
         rod("handle", radius=0.011, start=(0.1, 0, 0.03), end=(0.29, 0, 0.045), mass=0.12),
     ),
-    grasps=(grasp("handle", (0.19, 0.0, 0.0371), 0.022, axis=(0.19, 0.0, 0.015)),),
+    grasps=(grasp("handle", (0.19, 0.0, 0.0371), 0.022, axis=(0.19, 0.0, 0.015), length_m=0.19),),
     palette={"pan": (0.30, 0.30, 0.32, 1.0), "coating": (0.08, 0.08, 0.09, 1.0), "handle": (0.05, 0.05, 0.05, 1.0)},
 )
 
@@ -39,7 +39,7 @@ KITCHEN_KNIFE = ObjectSpec(
         box("blade", half=(0.1, 0.02, 0.001), pos=(0.1, 0, 0.001), mass=0.08),
         box("handle", half=(0.055, 0.013, 0.012), pos=(-0.055, 0, 0.012), mass=0.08),
     ),
-    grasps=(grasp("handle", (-0.055, 0.0, 0.012), 0.026),),
+    grasps=(grasp("handle", (-0.055, 0.0, 0.012), 0.026, length_m=0.11),),
     palette={"blade": (0.78, 0.79, 0.80, 1.0), "handle": (0.08, 0.08, 0.08, 1.0)},
 )
 
@@ -54,7 +54,7 @@ KETTLE = ObjectSpec(
         *polyline("handle", radius=0.009, mass=0.05,
                   points=((-0.045, 0, 0.105), (-0.04, 0, 0.165), (0.04, 0, 0.165), (0.045, 0, 0.105))),
     ),
-    grasps=(grasp("handle", (0.0, 0.0, 0.165), 0.018),),
+    grasps=(grasp("handle", (0.0, 0.0, 0.165), 0.018, length_m=0.09),),
     palette={"body": (0.75, 0.76, 0.78, 1.0), "lid": (0.65, 0.66, 0.68, 1.0), "handle": (0.06, 0.06, 0.06, 1.0)},
 )
 
@@ -66,7 +66,7 @@ SPATULA = ObjectSpec(
         box("blade", half=(0.02, 0.008, 0.004), pos=(-0.012, 0, 0.004), mass=0.005),
         box("handle", half=(0.08, 0.012, 0.012), pos=(-0.11, 0, 0.012), mass=0.06),
     ),
-    grasps=(grasp("handle", (-0.12, 0.0, 0.012), 0.024),),
+    grasps=(grasp("handle", (-0.12, 0.0, 0.012), 0.024, length_m=0.16),),
     palette={"blade": (0.10, 0.10, 0.10, 1.0), "handle": (0.62, 0.45, 0.28, 1.0)},
 )
 
@@ -77,7 +77,7 @@ SAUCEPAN = ObjectSpec(
         *vessel("pot", "inside", radius=0.08, height=0.09, wall=0.006, mass=0.35),
         rod("handle", radius=0.011, start=(0.075, 0, 0.07), end=(0.25, 0, 0.078), mass=0.1),
     ),
-    grasps=(grasp("handle", (0.17, 0.0, 0.0743), 0.022, axis=(0.175, 0.0, 0.008)),),
+    grasps=(grasp("handle", (0.17, 0.0, 0.0743), 0.022, axis=(0.175, 0.0, 0.008), length_m=0.175),),
     # Brushed steel inside and out: the inside a shade darker, where the light falls less.
     palette={"pot": (0.78, 0.79, 0.81, 1.0), "inside": (0.62, 0.63, 0.65, 1.0), "handle": (0.07, 0.07, 0.07, 1.0)},
 )
@@ -92,7 +92,7 @@ BOTTLE = ObjectSpec(
         disk("body", radius=0.014, half_height=0.015, pos=(0, 0, 0.185), mass=0.005),
         disk("cap", radius=0.015, half_height=0.01, pos=(0, 0, 0.208), mass=0.005),
     ),
-    grasps=(grasp("cap", (0.0, 0.0, 0.2), 0.03),),
+    grasps=(grasp("cap", (0.0, 0.0, 0.2), 0.03, length_m=0.03, symmetric=True),),
     palette={"body": (0.72, 0.85, 0.92, 1.0), "label": (0.15, 0.45, 0.80, 1.0), "cap": (0.10, 0.25, 0.70, 1.0)},
 )
 

@@ -47,6 +47,9 @@ class MethodConfig:
     seed: seeds the grid schedule (the same seed gives the same grids).
     max_zoom: largest magnification of a cropped view.
     min_crop_px: smallest side of a crop, in original pixels.
+    max_grasp_width_m: the widest part the refined method's ``gripper_width``
+        rule lets the fingers close on: the Franka hand opens 0.08 m, and
+        8 mm are left for the fingers to come down beside the part.
     method: the method of a request that names none: ``paper`` (ORACLE-Grasp
         as published, the default) or ``refined`` (with the refinements of
         :data:`shared.messages.REFINEMENTS`).
@@ -63,9 +66,11 @@ class MethodConfig:
     seed: int = 0
     max_zoom: float = 4.0
     min_crop_px: float = 24.0
+    max_grasp_width_m: float = 0.072
     method: str = "paper"
 
     def __post_init__(self) -> None:
+        _check(0.0 < self.max_grasp_width_m <= 0.5, "max_grasp_width_m", "metres in (0, 0.5]", self.max_grasp_width_m)
         _check(self.method in METHODS, "method", f"one of {list(METHODS)}", self.method)
         _check(0.0 <= self.alpha_min_deg < 90.0, "alpha_min_deg", "degrees in [0, 90)", self.alpha_min_deg)
         _check(1 <= self.depth_samples <= 1000, "depth_samples", "w in 1..1000", self.depth_samples)

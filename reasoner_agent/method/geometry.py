@@ -24,6 +24,8 @@ from shared.annotations import wrap_half_turn
 
 # Below this spread (px²) the centres give no direction (e.g. every pick the same cell).
 DEGENERATE_VARIANCE_PX2 = 1e-6
+# Weighted aggregation: an intersection's weight against a pick's of the same area.
+INTERSECTION_WEIGHT = 0.5
 
 
 def as_polygon(points) -> np.ndarray:
@@ -74,14 +76,16 @@ def clip_to_image(poly: np.ndarray, width: int, height: int) -> np.ndarray | Non
     return inside
 
 
-def principal_angle(points: np.ndarray) -> float | None:
-    """θ = atan2(v*_y, v*_x) of the principal eigenvector of ``points`` (N, 2),
-    wrapped to [−π/2, π/2); None when the points have no spread, or the
-    same spread in every direction (then no axis stands out)."""
+def principal_angle(points: np.ndarray, weights: np.ndarray | None = None) -> float | None:
+    """θ = atan2(v*_y, v*_x) of the principal eigenvector of ``points`` (N, 2)
+    (weighted by ``weights`` (N,) when given), wrapped to [−π/2, π/2); None
+    when the points have no spread, or the same spread in every direction
+    (then no axis stands out)."""
     if len(points) < 2:
         return None
-    centred = points - points.mean(axis=0)
-    cov = centred.T @ centred / len(points)
+    w = np.full(len(points), 1.0 / len(points)) if weights is None else weights / weights.sum()
+    centred = points - w @ points
+    cov = (centred * w[:, None]).T @ centred
     return _axis_of(cov)
 
 
@@ -129,11 +133,17 @@ class Aggregate:
     intersections: tuple[np.ndarray, ...]
 
 
-def aggregate(masks: list[np.ndarray], *, iou_threshold: float) -> Aggregate:
+def aggregate(masks: list[np.ndarray], *, iou_threshold: float, weighted: bool = False) -> Aggregate:
     """The paper's aggregation of K selected masks into a grasp pixel and angle.
 
     Intersections are taken between pairs of the selected masks only (not
-    with intersections already added). Raises ValueError on no masks.
+    with intersections already added). ``weighted`` (the refined method's
+    ``cell_weights``) weighs every centre by its mask's precision, 1/area: a
+    pick says "the part is somewhere in this cell", so a 134 mm first-round
+    cell places the part far less exactly than a 20 mm cell of the crop, and
+    the paper's plain mean lets the coarse cells pull the centroid and the
+    PCA off the part. Intersections then count once, like the picks they
+    come from (they repeat what their two masks say). Raises ValueError on no masks.
     """
     if not masks:
         raise ValueError("aggregate: no masks")
@@ -146,8 +156,13 @@ def aggregate(masks: list[np.ndarray], *, iou_threshold: float) -> Aggregate:
             if poly is not None and union > 0.0 and inter / union > iou_threshold:
                 added.append(poly)
     centres = np.array([polygon_centre(m) for m in list(masks) + added])
-    pixel = centres.mean(axis=0)
-    angle, source = principal_angle(centres), "centres"
+    weights = None
+    if weighted:
+        areas += [polygon_area(p) for p in added]
+        weights = 1.0 / np.maximum(np.asarray(areas), 1.0)
+        weights[len(masks):] *= INTERSECTION_WEIGHT
+    pixel = centres.mean(axis=0) if weights is None else weights @ centres / weights.sum()
+    angle, source = principal_angle(centres, weights), "centres"
     if angle is None:
         angle, source = masks_axis(list(masks)), "masks"
     if angle is None:

@@ -32,13 +32,17 @@ from reasoner_agent.method import depth as depth_refinement
 from reasoner_agent.method.config import MethodConfig, refinements_of
 from reasoner_agent.method.geometry import aggregate, polygon_centre
 from reasoner_agent.method.grids import MAX_GRIDS, grid_schedule
-from reasoner_agent.method.result import STATUS_FAILED, GraspResult
+from reasoner_agent.method.refined import place
+from reasoner_agent.method.result import STATUS_FAILED, STATUS_OK, GraspResult
 from reasoner_agent.method.rounds import run_round
 from reasoner_agent.method.stopping import converged, crop_region
 from reasoner_agent.method.views import Region, identity_view, make_view
 from reasoner_agent.oracles.base import Oracle, SceneHint
 from reasoner_agent.prompts import Prompts, load_prompts
 from shared.messages import GraspOptions, Intrinsics
+
+# The refinements that work on the depth map, in place of the paper's depth refinement.
+DEPTH_REFINEMENTS = frozenset(("depth_on_part", "surface_axis", "centre_across", "gripper_width"))
 
 
 class _Run:
@@ -54,7 +58,7 @@ class _Run:
         needed = min(max(options.iterations, 2 * options.early_stop_window) + options.early_stop_window, MAX_GRIDS)
         self.grids = grid_schedule(iterations=options.iterations, extra=needed - options.iterations,
                                    seed=config.seed, explicit=options.grids)
-        self.picks, self.masks = [], []
+        self.picks, self.masks, self.round_masks = [], [], {}
         self.wait_s = self.views_s = 0.0
 
     def prompt_for(self, cols: int, rows: int) -> str:
@@ -70,9 +74,14 @@ class _Run:
                             pool=self.pool)
         self.picks += outcome.picks
         self.masks += outcome.masks
+        self.round_masks[name] = outcome.masks
         self.wait_s += outcome.wait_s
         self.views_s += outcome.views_s
         return outcome.masks
+
+    def aggregate(self):
+        return aggregate(self.masks, iou_threshold=self.options.iou_threshold,
+                         weighted="cell_weights" in self.refinements)
 
     def view_of(self, region: Region, angle_rad: float = 0.0):
         return make_view(region, angle_rad=angle_rad, target_side=float(max(self.width, self.height)),
@@ -106,11 +115,15 @@ def _orient(run: _Run, crop: Region | None, stopped_early: bool) -> float | None
     """Round 4; returns α (degrees) when it was measured."""
     if not run.options.orientation_refinement or not run.masks:
         return None
-    alpha = aggregate(run.masks, iou_threshold=run.options.iou_threshold).angle_rad
+    alpha = run.aggregate().angle_rad
     if alpha is None:
         return None
     if abs(math.degrees(alpha)) > run.config.alpha_min_deg:
         region = crop if (stopped_early and crop is not None) else Region.full(run.width, run.height)
+        if stopped_early and "tight_orientation" in run.refinements and run.round_masks.get("crop"):
+            # The crop round's cells (~20 px) bound the part far closer than the first round's (~52 px).
+            region = crop_region(run.round_masks["crop"], width=run.width, height=run.height,
+                                 min_side=run.config.min_crop_px)
         run.round("orientation", run.view_of(region, alpha), run.options.early_stop_window)
     return math.degrees(alpha)
 
@@ -169,18 +182,22 @@ def _finish(run: _Run, *, t0, scp_s, grp_s, stopped_early, crop, alpha_deg, intr
         return GraspResult(status=STATUS_FAILED, error=f"every one of the {len(run.picks)} picks was skipped",
                            timings_s=_totals(timings, t0, scp_s + run.wait_s), **common)
     t_agg = time.perf_counter()
-    agg = aggregate(run.masks, iou_threshold=run.options.iou_threshold)
+    agg = run.aggregate()
     t_ref = time.perf_counter()
-    refined = _refine(run, agg.pixel, intrinsics)
+    refined = _refine(run, agg.pixel, agg.angle_rad or 0.0, intrinsics)
     timings.update(aggregate=t_ref - t_agg, refine=time.perf_counter() - t_ref)
-    return GraspResult(pixel=agg.pixel, angle_rad=agg.angle_rad or 0.0, angle_source=agg.angle_source,
+    error = refined.pop("error", "")
+    return GraspResult(status=STATUS_FAILED if error else STATUS_OK, error=error, pixel=agg.pixel,
+                       angle_rad=refined.pop("angle_rad", agg.angle_rad or 0.0), angle_source=agg.angle_source,
                        intersections=len(agg.intersections), timings_s=_totals(timings, t0, scp_s + run.wait_s),
                        **refined, **common)
 
 
-def _refine(run: _Run, pixel: tuple[float, float], intrinsics: Intrinsics | None) -> dict:
+def _refine(run: _Run, pixel: tuple[float, float], angle_rad: float, intrinsics: Intrinsics | None) -> dict:
     if run.depth is None or intrinsics is None:
         return dict(refined_pixel=pixel, depth_note="no depth given")
+    if run.refinements & DEPTH_REFINEMENTS and run.options.depth_refinement:
+        return _place(run, pixel, angle_rad, intrinsics)
     cfg, focal = run.config, (intrinsics.fx + intrinsics.fy) / 2.0
     if run.options.depth_refinement:
         out = depth_refinement.refine(run.depth, pixel, focal_px=focal, r_ee_m=cfg.r_ee_m, samples=cfg.depth_samples,
@@ -193,6 +210,18 @@ def _refine(run: _Run, pixel: tuple[float, float], intrinsics: Intrinsics | None
         return dict(refined_pixel=pixel, depth_note=note or "no valid depth near the grasp pixel")
     return dict(refined_pixel=at, depth_m=z, z_p_m=z_p, clearance_px=focal * cfg.r_ee_m / z, depth_note=note,
                 p_camera=depth_refinement.deproject(at, z, intrinsics))
+
+
+def _place(run: _Run, pixel: tuple[float, float], angle_rad: float, intrinsics: Intrinsics) -> dict:
+    """The refined method's placement on the part (:mod:`~reasoner_agent.method.refined`)."""
+    focal = (intrinsics.fx + intrinsics.fy) / 2.0
+    p = place(run.depth, pixel, angle_rad, focal_px=focal, refinements=run.refinements, config=run.config)
+    if p.depth_m <= 0.0:
+        return dict(refined_pixel=p.pixel, angle_rad=p.angle_rad, depth_note=p.note or "no valid depth at the grasp",
+                    error=p.error)
+    return dict(refined_pixel=p.pixel, angle_rad=p.angle_rad, depth_m=p.depth_m, z_p_m=p.z_p_m,
+                clearance_px=focal * run.config.r_ee_m / p.depth_m, depth_note=p.note, error=p.error,
+                width_m=p.width_m, p_camera=depth_refinement.deproject(p.pixel, p.depth_m, intrinsics))
 
 
 def _totals(timings: dict[str, float], t0: float, oracle_wait: float) -> dict[str, float]:

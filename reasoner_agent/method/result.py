@@ -85,6 +85,7 @@ class GraspResult:
     model: str = ""
     method: str = "paper"
     refinements: tuple[str, ...] = ()
+    width_m: float | None = None  # refined: the part's width between the fingers (gripper_width)
 
     @property
     def ok(self) -> bool:
@@ -111,6 +112,6 @@ class GraspResult:
             "alpha_deg": self.alpha_deg, "intersections": self.intersections, "queries": self.queries,
             "skipped_picks": self.skipped_picks, "timings_s": dict(self.timings_s),
             "oracle": self.oracle, "model": self.model, "method": self.method,
-            "refinements": list(self.refinements),
+            "refinements": list(self.refinements), "width_m": self.width_m,
         }
 

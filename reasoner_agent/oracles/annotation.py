@@ -8,15 +8,18 @@ shows the annotated part, so a run with it measures the ceiling of the
 method: what the grids, crops and refinements make of perfect picks.
 
 An annotation is a point and an axis, as an annotator clicks a point and
-draws a line; the part around it is taken as a bar along the axis of
-``part_length_rel`` × the object's image diameter (the only size the hint
-carries: annotations hold no length, and pixels no metres without the
-intrinsics) and a quarter of that across. The default 0.5 is the middle of
-the cell's library, whose grasp parts span from 0.3 (a mug's handle) to 0.9
-(a box's side, a remote's body) of their object's diameter. Picks choose among the cells that show the bar the
-way an LMM that sees the part does (:mod:`~reasoner_agent.oracles.along_part`):
-their centres spread along the axis, which the method's PCA reads. With
-``part_length_rel`` 0 every pick is the cell holding the centre itself.
+draws a line, and the library gives each part its length: the part around
+the point is a bar along the axis of that length in the image (the hint's
+``length_px``; ``part_length_rel`` × the object's image diameter for an
+annotation without one) and a quarter of that across. Picks choose among the
+cells that show the bar the way an LMM that sees the part does
+(:mod:`~reasoner_agent.oracles.along_part`), aiming at the annotated point
+and either side of it along the part: their centres spread along the axis,
+which the paper's PCA reads. With ``aim="centre"`` (or ``part_length_rel``
+0 and no length) every pick is the cell holding the annotated point itself.
+A symmetric part (a round cap) has no axis to spread along: its picks aim
+at the point. This is the ceiling of the method: perfect answers, as a
+person who sees the annotation would give.
 Optional seeded noise on the centre (pixels, or a fraction of the object's
 image diameter) turns it into a robustness study; it is drawn from the seed
 and the view alone, so concurrent and sequential runs give the same answers.
@@ -38,6 +41,7 @@ from reasoner_agent.oracles.base import CellAnswer, GridView, OracleError, Pixel
 from shared.errors import ConfigError
 
 PART_ASPECT = 4.0  # the annotated part's length over its width
+AIMS = ("along", "centre")
 
 NO_HINT = ("the annotation oracle only works in simulation, on frames with the scene's grasp annotations "
            "(a SceneHint from shared.annotations.project_annotations); use the geometric or an LMM oracle otherwise")
@@ -53,6 +57,7 @@ class AnnotationConfig:
     # Length of the annotated part along its axis, of the object's image diameter; picks
     # choose among the cells that show it. 0: every pick is the cell of the centre.
     part_length_rel: float = 0.5
+    aim: str = "along"  # "along": picks spread along the part; "centre": every pick the cell of the point
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -61,6 +66,8 @@ class AnnotationConfig:
         if not (0.0 <= self.noise_px <= 1e4 and 0.0 <= self.noise_rel <= 10.0):
             raise ConfigError(f"noise_px {self.noise_px}, noise_rel {self.noise_rel}: expected noise_px in "
                               "0..10000 pixels and noise_rel in 0..10 object diameters")
+        if self.aim not in AIMS:
+            raise ConfigError(f"aim {self.aim!r}: expected one of {list(AIMS)}")
         if not 0.0 <= self.part_length_rel <= 2.0:
             raise ConfigError(f"part_length_rel {self.part_length_rel}: expected 0..2 object diameters "
                               "(0 = every pick on the annotated centre)")
@@ -94,7 +101,7 @@ class AnnotationOracle:
         target = self._target(view.hint)
         u, v = self._noisy_centre(target, view)
         label = f" ({target.label})" if target.label else ""
-        length = self.config.part_length_rel * (view.hint.object_diameter_px if view.hint else 0.0)
+        length = self._part_length(target, view)
         cell, share = None, 0.0
         if length > 0.0:
             direction = (float(np.cos(target.angle_rad)), float(np.sin(target.angle_rad)))
@@ -122,6 +129,14 @@ class AnnotationOracle:
             raise OracleError(f"annotation {self.config.index} asked for, but the scene hint has "
                               f"{len(hint.annotations)} visible annotation(s); use index 0..{len(hint.annotations) - 1}")
         return hint.annotations[self.config.index]
+
+    def _part_length(self, target: PixelAnnotation, view: GridView) -> float:
+        """The bar's length (original pixels) the picks choose along; 0 = aim at the point."""
+        if self.config.aim == "centre" or target.symmetric:
+            return 0.0
+        if target.length_px > 0.0:
+            return target.length_px
+        return self.config.part_length_rel * (view.hint.object_diameter_px if view.hint else 0.0)
 
     def _noisy_centre(self, target: PixelAnnotation, view: GridView) -> tuple[float, float]:
         diameter = view.hint.object_diameter_px if view.hint else 0.0

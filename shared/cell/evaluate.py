@@ -17,12 +17,12 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
-from shared.annotations import SceneHint, pixel_to_camera, project_annotations
+from shared.annotations import SceneHint, project_annotations
 from shared.cell import report
 from shared.cell.client import CellClient, StepTimeout
 from shared.cell.demo import add_cell_arguments, cell_options, cell_specs, default_out
 from shared.cell.launcher import AgentDied, Cell, interrupt_on_sigterm
-from shared.cell.metrics import axis_error_deg, closest
+from shared.cell.metrics import grasp_errors, json_safe
 from shared.cell.progress import Progress
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
@@ -51,7 +51,8 @@ class Trial:
     variant: str
     status: str
     error: str = ""
-    pos_err_mm: float | None = None  # 3D, camera frame, to the closest annotation centre
+    pos_err_mm: float | None = None  # 3D, camera frame, to the visible surface at the closest annotation's pixel
+    pos_centre_mm: float | None = None  # the same to that annotation's 3-D centre inside the part (former metric)
     nrmse_x100: float | None = None  # image: pixel distance / bounding-circle diameter ×10²
     ori_err_deg: float | None = None
     stopped_early: bool = False
@@ -62,16 +63,16 @@ class Trial:
 
 
 def score(grasp: Grasp, hint: SceneHint, **ident) -> Trial:
+    """One grasp scored with :func:`shared.cell.metrics.grasp_errors`."""
     if grasp.status != "ok" or not hint.annotations:
         return Trial(status=grasp.status, error=grasp.error or "no annotations in view", **ident)
-    anns = hint.annotations
-    i_px, d_px = closest(grasp.pixel, [(a.u, a.v) for a in anns])
-    ann_cam = [pixel_to_camera(a.u, a.v, a.depth_m, grasp.frame.intrinsics) for a in anns]
-    pos_mm = closest(grasp.p_camera, ann_cam)[1] * 1000 if grasp.depth_m > 0 else None
+    has_point = grasp.depth_m is not None and grasp.depth_m > 0
+    e = grasp_errors(pixel=grasp.pixel, angle_rad=grasp.angle_rad, p_camera=grasp.p_camera if has_point else None,
+                     hint=hint, intrinsics=grasp.frame.intrinsics)
     return Trial(
-        status="ok", pos_err_mm=pos_mm, nrmse_x100=100 * d_px / hint.object_diameter_px if hint.object_diameter_px else None,
-        ori_err_deg=axis_error_deg(grasp.angle_rad, anns[i_px].angle_rad), stopped_early=grasp.stopped_early,
-        queries=grasp.queries, runtime_s=grasp.timings_s.get("total"), **ident,
+        status="ok", pos_err_mm=e.pos_mm, pos_centre_mm=e.pos_centre_mm, nrmse_x100=e.nrmse_x100,
+        ori_err_deg=e.ori_deg, stopped_early=grasp.stopped_early, queries=grasp.queries,
+        runtime_s=grasp.timings_s.get("total"), **ident,
     )
 
 
@@ -129,7 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="oracle-grasp eval", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--objects", default="all", help="'all' or a comma list of library objects (e.g. mug,hammer)")
-    p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object")
+    p.add_argument("--trials", type=int, default=4,
+                   help="trials (seeded scenes) per object (one trial moves the figures by ~2 mm)")
     p.add_argument("--method", choices=METHODS, default="paper",
                    help="paper: ORACLE-Grasp as published; refined: with the refinements that use colour and depth "
                         "(with --ablation, each left out in turn)")
@@ -179,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     results = report.tables(rows, oracle=args.oracle, wall_s=time.monotonic() - start)
     paths = report.write(out, rows, results, sheet)
     if args.json:
-        print(json.dumps(results))
+        print(json.dumps(json_safe(results), allow_nan=False))
     else:
         print(paths["markdown"].read_text())
         print(f"results: {paths['json']}  {paths['markdown']}  figure sheet: {paths.get('sheet', '(none)')}")

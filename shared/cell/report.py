@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from shared.annotations import SceneHint
-from shared.cell.metrics import mae, mean_std, rmse
+from shared.cell.metrics import json_safe, mae, mean_std, rmse
 
 TABLE2_COLUMNS = [  # (title, variant, metric)
     ("RMSE w/o GR (mm)", "no_gr", "pos"),
@@ -156,9 +156,9 @@ def _line_chart(xs: list[int], ys: list[float], title: str, size: tuple[int, int
 def write(out: Path, rows: list, res: dict[str, Any], tiles: dict[str, bytes]) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "results.json", "markdown": out / "results.md", "trials": out / "trials.jsonl"}
-    paths["json"].write_text(json.dumps(res, indent=2, default=float))
+    paths["json"].write_text(json.dumps(json_safe(res), indent=2, allow_nan=False))
     paths["markdown"].write_text(markdown(res))
-    paths["trials"].write_text("".join(json.dumps(asdict(r)) + "\n" for r in rows))
+    paths["trials"].write_text("".join(json.dumps(json_safe(asdict(r)), allow_nan=False) + "\n" for r in rows))
     if res.get("k_sweep"):
         paths["k_sweep"] = out / "k-sweep.png"
         cv2.imwrite(str(paths["k_sweep"]), k_sweep_plot(res["k_sweep"]))

@@ -1,0 +1,111 @@
+"""The refined method's last step: the grasp the picks say, put on the part
+the depth map shows and turned so that the hand can close on it.
+
+Each refinement is a switch (:data:`shared.messages.REFINEMENTS`):
+
+- ``depth_on_part``: the paper's depth refinement climbs to the nearest
+  surface within the gripper's clearance even when the point is already on
+  the part (a mug's rim next to its handle, the raised end of a pan's
+  handle). Here the point stays where it is when it shows a part, and moves
+  to the nearest part pixel only when it shows the table; without the
+  switch the paper's refinement runs.
+- ``surface_axis``: the axis of the top surface around the point (see
+  :mod:`~reasoner_agent.method.surface`) instead of the PCA of a few cell
+  centres, which the grids quantise; kept when the surface has no axis.
+- ``centre_across``: the point moved to the middle of the top surface
+  across the axis, where the fingers close symmetrically.
+- ``gripper_width``: the fingers close across the axis; when the part is
+  wider there than the hand opens, the other direction is taken if the part
+  fits that way, else there is no grasp, with the widths in the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from reasoner_agent.method import depth as depth_refinement
+from reasoner_agent.method.config import MethodConfig
+from reasoner_agent.method.surface import Surface, SurfaceSettings, on_part, run_along, surface_at, top_axis
+from shared.annotations import wrap_half_turn
+
+
+@dataclass(frozen=True, kw_only=True)
+class Placed:
+    """Where the refined grasp goes: ``pixel``, axis ``angle_rad``, depth
+    ``depth_m`` (0: none); ``error`` non-empty when the hand cannot close on
+    the part; ``width_m`` the part's width across the closing direction."""
+
+    pixel: tuple[float, float]
+    angle_rad: float
+    depth_m: float
+    z_p_m: float
+    note: str = ""
+    error: str = ""
+    width_m: float | None = None
+
+
+def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, focal_px: float,
+          refinements: frozenset[str], config: MethodConfig) -> Placed:
+    """The refined grasp for the picks' ``pixel`` and ``angle_rad`` (see the module docstring)."""
+    settings = SurfaceSettings()
+    z_p = depth_refinement.depth_at(depth, pixel, search_px=config.hole_search_px) or 0.0
+    if "depth_on_part" in refinements:
+        at, note = pixel, ""
+        if not on_part(depth, pixel, focal_px=focal_px, settings=settings):
+            note = "the point showed no part: moved to the nearest part pixel"
+    else:
+        out = depth_refinement.refine(depth, pixel, focal_px=focal_px, r_ee_m=config.r_ee_m,
+                                      samples=config.depth_samples, mode=config.depth_mode, tie_m=config.depth_tie_m,
+                                      search_px=config.hole_search_px)
+        at, note = out.pixel, out.note
+    surface = surface_at(depth, at, focal_px=focal_px, settings=settings)
+    if surface is None:  # no part in sight: the paper's point, as the picks gave it
+        return Placed(pixel=at, angle_rad=angle_rad, depth_m=z_p, z_p_m=z_p,
+                      note=note or "no part in the depth map near the grasp")
+    at = surface.point if "depth_on_part" in refinements else at
+    if "surface_axis" in refinements:
+        axis = top_axis(surface, radius_m=settings.axis_radius_m)
+        angle_rad = angle_rad if axis is None else axis
+    if "centre_across" in refinements:
+        at = _centred(surface, at, angle_rad + math.pi / 2)
+    placed = Placed(pixel=at, angle_rad=wrap_half_turn(angle_rad), depth_m=_depth_near(depth, at, surface),
+                    z_p_m=z_p, note=note)
+    if "gripper_width" in refinements:
+        placed = _closable(placed, surface, max_width_m=config.max_grasp_width_m)
+    return placed
+
+
+def _centred(surface: Surface, at, across_rad: float) -> tuple[float, float]:
+    lo, hi = run_along(surface.top, surface.origin, at, across_rad)
+    mid = (lo + hi) / 2.0
+    return (at[0] + mid * math.cos(across_rad), at[1] + mid * math.sin(across_rad))
+
+
+def _depth_near(depth: np.ndarray, at, surface: Surface) -> float:
+    z = depth_refinement.depth_at(depth, at, search_px=3)
+    return surface.depth_m if z is None else z
+
+
+def width_across(surface: Surface, at, angle_rad: float) -> float:
+    """Metres between the fingers' first contacts when they close across ``angle_rad`` at ``at``."""
+    lo, hi = run_along(surface.reach, surface.origin, at, angle_rad + math.pi / 2)
+    return (hi - lo + 1.0) / surface.px_per_m
+
+
+def _closable(placed: Placed, surface: Surface, *, max_width_m: float) -> Placed:
+    """``placed`` when the hand closes across its axis; turned 90° when it closes that way; else refused."""
+    across = width_across(surface, placed.pixel, placed.angle_rad)
+    if across <= max_width_m:
+        return Placed(**{**placed.__dict__, "width_m": across})
+    turned = wrap_half_turn(placed.angle_rad + math.pi / 2)
+    along = width_across(surface, placed.pixel, turned)
+    if along <= max_width_m:
+        return Placed(**{**placed.__dict__, "angle_rad": turned, "width_m": along,
+                         "note": f"turned 90°: the part is {across * 1000:.0f} mm across the picks' axis"})
+    return Placed(**{**placed.__dict__, "width_m": min(across, along),
+                     "error": (f"no grasp the hand can close: the part is {across * 1000:.0f} mm wide one way and "
+                               f"{along * 1000:.0f} mm the other at the grasp point; the hand closes on at most "
+                               f"{max_width_m * 1000:.0f} mm")})

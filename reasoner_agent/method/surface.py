@@ -1,0 +1,160 @@
+"""The part under a grasp point, read from the depth map (refined method only).
+
+The paper's picks say where the part is to within a grid cell; the depth
+map says exactly where its surface is. Around the grasp pixel p̄ this module
+finds, in a window a few gripper widths across:
+
+- the table: the far depths of the window (a high percentile: the table is
+  what most of a window around a hand-sized part shows);
+- the *part mask*: pixels at least ``min_height_m`` nearer than the table;
+- the *top surface*: the part pixels within ``band_m`` of the depth at the
+  grasp point, connected to it (a mug's rim 8 mm above its handle, a
+  kettle's lid below its arched handle are not the handle's surface);
+- the *reach mask*: the part pixels no deeper than the point plus the
+  fingers' reach, what lies between the fingers when they close there (a
+  kettle's body 50 mm under its handle does not).
+
+Axes are in the image (x right, y down), pixels (u, v) with centres at
+integer coordinates; depths in metres, 0/NaN holes ignored.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from reasoner_agent.method.depth import valid_mask
+
+TABLE_PERCENTILE = 90.0  # of the window's depths: the table behind the part
+ISOTROPY_RATIO = 1.8  # below this ratio of the patch's variances it has no axis (a round cap, a square top)
+RUN_GAP_PX = 2  # a run across a part bridges holes this long
+
+
+@dataclass(frozen=True, kw_only=True)
+class SurfaceSettings:
+    """Sizes in metres, turned into pixels at the point's depth."""
+
+    window_m: float = 0.12  # half side of the window searched for the table
+    axis_radius_m: float = 0.04  # the top surface within this of the point gives the axis
+    min_height_m: float = 0.004  # a pixel this much nearer than the table is on a part
+    band_m: float = 0.006  # the top surface: depths within this of the point's
+    reach_m: float = 0.03  # how far below the point the fingers close
+
+
+@dataclass(frozen=True, kw_only=True)
+class Surface:
+    """The masks around a point, in a window whose top-left pixel is ``origin``."""
+
+    origin: tuple[int, int]
+    depth: np.ndarray  # the window of the depth map
+    part: np.ndarray  # bool: on a part
+    top: np.ndarray  # bool: the top surface connected to the point
+    reach: np.ndarray  # bool: between the fingers when they close at the point
+    point: tuple[float, float]  # the point the masks are about (on the part)
+    depth_m: float  # its depth
+    table_m: float
+    px_per_m: float  # at the point's depth
+
+
+def _window(depth: np.ndarray, pixel, half: int) -> tuple[np.ndarray, tuple[int, int]]:
+    h, w = depth.shape
+    u, v = int(round(pixel[0])), int(round(pixel[1]))
+    u0, v0 = max(u - half, 0), max(v - half, 0)
+    return depth[v0:min(v + half + 1, h), u0:min(u + half + 1, w)], (u0, v0)
+
+
+def part_mask(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSettings):
+    """(window depth, origin, part mask, table depth) around ``pixel``; None without valid depth."""
+    h, w = depth.shape
+    u, v = min(max(int(round(pixel[0])), 0), w - 1), min(max(int(round(pixel[1])), 0), h - 1)
+    ok = valid_mask(depth)
+    if not ok.any():
+        return None
+    z_guess = float(depth[v, u]) if ok[v, u] else float(np.median(depth[ok]))
+    win, origin = _window(depth, (u, v), max(int(focal_px * settings.window_m / z_guess), 4))
+    valid = valid_mask(win)
+    if valid.sum() < 16:
+        return None
+    table = float(np.percentile(win[valid], TABLE_PERCENTILE))
+    with np.errstate(invalid="ignore"):
+        part = valid & (win < table - settings.min_height_m)
+    return win, origin, part, table
+
+
+def on_part(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSettings) -> bool:
+    """True when ``pixel`` shows a part (nearer than the table by ``min_height_m``)."""
+    found = part_mask(depth, pixel, focal_px=focal_px, settings=settings)
+    if found is None:
+        return False
+    _, (u0, v0), part, _ = found
+    return bool(part[int(round(pixel[1])) - v0, int(round(pixel[0])) - u0])
+
+
+def surface_at(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSettings) -> Surface | None:
+    """The masks about ``pixel``, or about the nearest part pixel when it is off
+    the part; None when the window shows no part at all (or no depth)."""
+    found = part_mask(depth, pixel, focal_px=focal_px, settings=settings)
+    if found is None:
+        return None
+    win, (u0, v0), part, table = found
+    if not part.any():
+        return None
+    iu, iv = int(round(pixel[0])) - u0, int(round(pixel[1])) - v0
+    if not part[iv, iu]:  # the nearest part pixel
+        rows, cols = np.nonzero(part)
+        k = int(np.argmin((cols - iu) ** 2 + (rows - iv) ** 2))
+        iu, iv = int(cols[k]), int(rows[k])
+    z = float(win[iv, iu])
+    with np.errstate(invalid="ignore"):
+        band = part & (np.abs(win - z) <= settings.band_m)
+        reach = part & (win <= z + settings.reach_m)
+    _, labels = cv2.connectedComponents(band.astype(np.uint8), connectivity=8)
+    top = labels == labels[iv, iu]
+    return Surface(origin=(u0, v0), depth=win, part=part, top=top, reach=reach, point=(float(u0 + iu), float(v0 + iv)),
+                   depth_m=z, table_m=table, px_per_m=focal_px / z)
+
+
+def top_axis(surface: Surface, *, radius_m: float) -> float | None:
+    """The principal axis (rad, [−π/2, π/2)) of the top surface within
+    ``radius_m`` of the point; None when it is about as wide as long."""
+    rows, cols = np.nonzero(surface.top)
+    du = cols + surface.origin[0] - surface.point[0]
+    dv = rows + surface.origin[1] - surface.point[1]
+    near = du**2 + dv**2 <= (radius_m * surface.px_per_m) ** 2
+    if near.sum() < 8:
+        return None
+    pts = np.stack([du[near], dv[near]], axis=1).astype(np.float64)
+    values, vectors = np.linalg.eigh(np.cov(pts.T))
+    if values[1] < ISOTROPY_RATIO * max(values[0], 1e-9):
+        return None
+    vx, vy = vectors[:, 1]
+    angle = (math.atan2(vy, vx) + math.pi / 2) % math.pi - math.pi / 2
+    return -math.pi / 2 if angle >= math.pi / 2 else angle
+
+
+def run_along(mask: np.ndarray, origin: tuple[int, int], point, angle_rad: float) -> tuple[float, float]:
+    """(t_lo, t_hi) in pixels: the stretch of ``mask`` through ``point`` along
+    direction ``angle_rad`` (t_lo ≤ 0 ≤ t_hi), holes up to RUN_GAP_PX bridged."""
+    d = np.array([math.cos(angle_rad), math.sin(angle_rad)])
+    h, w = mask.shape
+    limit = float(h + w)
+    ends = []
+    for sign in (-1.0, 1.0):
+        t, last, gap = 0.0, 0.0, 0
+        while abs(t) < limit:
+            t += sign
+            u = int(round(point[0] + t * d[0])) - origin[0]
+            v = int(round(point[1] + t * d[1])) - origin[1]
+            if not (0 <= u < w and 0 <= v < h):
+                break
+            if mask[v, u]:
+                last, gap = t, 0
+            else:
+                gap += 1
+                if gap > RUN_GAP_PX:
+                    break
+        ends.append(last)
+    return ends[0], ends[1]
