@@ -54,15 +54,18 @@ def deproject(grasp: Grasp) -> GraspPoint:
     ``p_camera`` and the frame pose; else ``p_camera``; else the refined pixel
     at ``depth_m``.
     """
+    if grasp.depth_m is None:
+        raise DeprojectionError("the grasp has no depth (depth_m null): the reasoner had no valid depth there")
     depth = float(grasp.depth_m)
     if not np.isfinite(depth) or depth <= 0.0:
         raise DeprojectionError(f"invalid depth {grasp.depth_m!r} m: expected a positive refined depth")
     frame = grasp.frame
     pixel = grasp.refined_pixel if any(grasp.refined_pixel) else grasp.pixel
     from_pixel = camera_to_world(frame, pixel_to_camera(frame, *pixel, depth))
-    p_cam = np.asarray(grasp.p_camera, dtype=float)
+    # Zeros stand for "none" in grasps recorded before null did.
+    p_cam = np.asarray(grasp.p_camera if grasp.p_camera is not None else (0.0, 0.0, 0.0), dtype=float)
     from_camera = camera_to_world(frame, p_cam) if np.any(p_cam) else None
-    p_world = np.asarray(grasp.p_world, dtype=float)
+    p_world = np.asarray(grasp.p_world if grasp.p_world is not None else (0.0, 0.0, 0.0), dtype=float)
     if not (np.all(np.isfinite(p_world)) and np.all(np.isfinite(p_cam))):
         raise DeprojectionError("non-finite grasp point")
     if np.any(p_world):

@@ -35,19 +35,20 @@ def grasp_message(result: GraspResult, frame: RgbdFrame, *, request_id: str, seq
                   timings_s: dict[str, float], error: str = "") -> Grasp:
     """The Grasp of ``result`` computed on ``frame``. ``error`` (a deadline
     missed) turns an ok result into a failed one, keeping its fields."""
-    has_point = result.ok and result.depth_m > 0.0
-    status = "failed" if (error or not result.ok) else "ok"
+    has_point = result.ok and result.depth_m is not None and result.p_camera is not None
+    status = "failed" if error else result.status
     return Grasp(
         header=Header.now(seq=seq, stamp_ns=frame.header.stamp_ns),
         request_id=request_id, frame=frame_ref(frame), status=status, error=error or result.error,
         pixel=_pair(result.pixel), refined_pixel=_pair(result.refined_pixel), angle_rad=float(result.angle_rad),
-        depth_m=float(result.depth_m) if has_point else 0.0,
-        p_camera=_triple(result.p_camera) if has_point else (0.0, 0.0, 0.0),
-        p_world=p_world_from_camera(result.p_camera, frame.T_world_camera) if has_point else (0.0, 0.0, 0.0),
+        depth_m=float(result.depth_m) if has_point else None,
+        p_camera=_triple(result.p_camera) if has_point else None,
+        p_world=p_world_from_camera(result.p_camera, frame.T_world_camera) if has_point else None,
         picks=result.wire_picks(), scene_context=result.scene_context, stopped_early=result.stopped_early,
         queries=result.queries, skipped_picks=result.skipped_picks,
         timings_s={**{k: float(v) for k, v in result.timings_s.items()}, **timings_s},
         oracle=result.oracle, model=result.model, method=result.method, refinements=list(result.refinements),
+        guess=result.guess,
     )
 
 

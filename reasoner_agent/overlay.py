@@ -5,7 +5,9 @@
 - the grasp pixel p̄ (blue dot) and its axis θ (blue line; the fingers
   close across it);
 - the depth-refined pixel p* (green dot) with the clearance circle r(z*);
-- one caption line: oracle, queries, early stop, angle, depth.
+- one caption line: oracle, queries, early stop, angle, depth;
+- a fallback guess (``GraspResult.guess``) says so in an orange band along
+  the bottom, so that nobody takes it for a grasp the oracle saw.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ HEAT_RGB = np.array([230.0, 30.0, 30.0])
 GRASP_RGB = (30, 110, 255)
 REFINED_RGB = (40, 220, 60)
 OUTLINE_RGB = (150, 20, 20)
+GUESS_RGB = (255, 160, 0)
 SHIFT = 4  # sub-pixel drawing: coordinates × 16
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 
@@ -35,6 +38,8 @@ def render_overlay(rgb: np.ndarray, result: GraspResult) -> np.ndarray:
     if result.ok:
         _draw_grasp(image, result, scale)
     _caption(image, result, scale)
+    if result.guess:
+        _guess_band(image, result.guess, scale)
     return image
 
 
@@ -73,7 +78,7 @@ def _draw_grasp(image: np.ndarray, result: GraspResult, scale: float) -> None:
     du, dv = half * math.cos(result.angle_rad), half * math.sin(result.angle_rad)
     thick = max(2, round(2 * scale))
     cv2.line(image, _pt(u - du, v - dv), _pt(u + du, v + dv), GRASP_RGB, thick, cv2.LINE_AA, SHIFT)
-    refined = result.depth_m > 0.0
+    refined = result.depth_m is not None
     ru, rv = result.refined_pixel
     if refined:
         cv2.line(image, _pt(u, v), _pt(ru, rv), (255, 255, 255), 1, cv2.LINE_AA, SHIFT)
@@ -109,7 +114,7 @@ def _caption(image: np.ndarray, result: GraspResult, scale: float) -> None:
     if result.ok:
         parts = [f"{result.oracle}/{result.model}" if result.model else result.oracle, f"{result.queries} queries",
                  "stopped early" if result.stopped_early else "no early stop", f"theta {result.angle_deg:+.1f} deg"]
-        if result.depth_m > 0.0:
+        if result.depth_m is not None:
             parts.append(f"z {result.depth_m:.3f} m")
         text, colour = "  |  ".join(parts), (255, 255, 255)
     else:
@@ -119,3 +124,13 @@ def _caption(image: np.ndarray, result: GraspResult, scale: float) -> None:
     pad = max(3, round(4 * scale))
     cv2.rectangle(image, (0, 0), (min(tw + 2 * pad, image.shape[1] - 1), th + base + 2 * pad), (0, 0, 0), -1)
     cv2.putText(image, text, (pad, th + pad), FONT, font_scale, colour, 1, cv2.LINE_AA)
+
+
+def _guess_band(image: np.ndarray, why: str, scale: float) -> None:
+    font_scale = 0.45 * max(scale, 0.6)
+    text = f"GUESS, not seen: {why}"
+    (tw, th), base = cv2.getTextSize(text, FONT, font_scale, 1)
+    pad = max(3, round(4 * scale))
+    top = image.shape[0] - th - base - 2 * pad
+    cv2.rectangle(image, (0, top), (image.shape[1] - 1, image.shape[0] - 1), GUESS_RGB, -1)
+    cv2.putText(image, text, (pad, top + th + pad), FONT, font_scale, (0, 0, 0), 1, cv2.LINE_AA)

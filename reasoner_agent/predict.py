@@ -153,7 +153,7 @@ def summary(result: GraspResult) -> str:
     u, v = result.pixel
     lines = [f"grasp pixel ({u:.1f}, {v:.1f}), axis {result.angle_deg:+.1f} deg "
              "(x right, y down; fingers close across)"]
-    if result.depth_m > 0.0:
+    if result.depth_m is not None:
         ru, rv = result.refined_pixel
         x, y, z = result.p_camera
         lines.append(f"refined ({ru:.0f}, {rv:.0f}) at {result.depth_m:.3f} m; "
@@ -167,6 +167,8 @@ def summary(result: GraspResult) -> str:
                  f"(oracle {t.get('oracle_wait', 0.0):.3f} s)")
     if result.scene_context:
         lines.append(f"scene: {result.scene_context}")
+    if result.guess:
+        lines.append(f"GUESS (a fallback, not a grasp the oracle saw): {result.guess}")
     return "\n".join(lines)
 
 

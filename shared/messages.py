@@ -227,9 +227,9 @@ class Grasp:
     pixel: tuple[float, float] = (0.0, 0.0)  # (u, v) before depth refinement
     refined_pixel: tuple[float, float] = (0.0, 0.0)
     angle_rad: float = 0.0  # principal axis in the image (x right, y down), [−π/2, π/2); fingers close across it
-    depth_m: float = 0.0  # refined depth; 0 = none
-    p_camera: Vec3 = (0.0, 0.0, 0.0)  # OpenCV convention: x right, y down, z forward
-    p_world: Vec3 = (0.0, 0.0, 0.0)
+    depth_m: float | None = None  # refined depth; None = none (no depth map, or no valid depth at the grasp)
+    p_camera: Vec3 | None = None  # OpenCV convention: x right, y down, z forward; None without depth
+    p_world: Vec3 | None = None
     picks: list[Pick] = field(default_factory=list)
     scene_context: str = ""
     stopped_early: bool = False
@@ -240,6 +240,7 @@ class Grasp:
     model: str = ""
     method: str = ""  # the method that made it (METHODS); "" when none ran
     refinements: list[str] = field(default_factory=list)  # those of "refined" that were on
+    guess: str = ""  # non-empty: the grasp is a fallback guess, and why (the oracle saw nothing to pick, ...)
 
     def __post_init__(self) -> None:
         _require(self.status in GRASP_STATUSES, "status", f"one of {list(GRASP_STATUSES)}")

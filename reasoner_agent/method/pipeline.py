@@ -33,11 +33,11 @@ from reasoner_agent.method.config import MethodConfig, refinements_of
 from reasoner_agent.method.geometry import aggregate, polygon_centre
 from reasoner_agent.method.grids import MAX_GRIDS, grid_schedule
 from reasoner_agent.method.refined import place
-from reasoner_agent.method.result import STATUS_FAILED, STATUS_OK, GraspResult
+from reasoner_agent.method.result import STATUS_FAILED, STATUS_NO_OBJECT, STATUS_OK, GraspResult
 from reasoner_agent.method.rounds import run_round
 from reasoner_agent.method.stopping import converged, crop_region
 from reasoner_agent.method.views import Region, identity_view, make_view
-from reasoner_agent.oracles.base import Oracle, SceneHint
+from reasoner_agent.oracles.base import Oracle, SceneHint, says_no_object
 from reasoner_agent.prompts import Prompts, load_prompts
 from shared.messages import GraspOptions, Intrinsics
 
@@ -147,6 +147,8 @@ def predict_grasp(rgb: np.ndarray, *, oracle: Oracle, depth: np.ndarray | None =
     if options.scene_context:
         context = oracle.describe(rgb, prompt=prompts.scene_context, hint=hint)
         scp_s = time.perf_counter() - t0
+        if says_no_object(context):  # nothing to grasp: no grid is worth asking about, and no grasp is honest
+            return _nothing(oracle, rgb, options, config, context=context, t0=t0, scp_s=scp_s)
     concurrent = config.schedule == "concurrent" and config.max_in_flight > 1
     with ThreadPoolExecutor(max_workers=config.max_in_flight) if concurrent else nullcontext() as pool:
         run = _Run(oracle=oracle, rgb=rgb, depth=depth, options=options, config=config, prompts=prompts,
@@ -157,6 +159,17 @@ def predict_grasp(rgb: np.ndarray, *, oracle: Oracle, depth: np.ndarray | None =
         grp_s = time.perf_counter() - t_grp
     return _finish(run, t0=t0, scp_s=scp_s, grp_s=grp_s, stopped_early=stopped_early, crop=crop,
                    alpha_deg=alpha_deg, intrinsics=intrinsics)
+
+
+def _nothing(oracle: Oracle, rgb: np.ndarray, options: GraspOptions, config: MethodConfig, *, context: str,
+             t0: float, scp_s: float) -> GraspResult:
+    """The result of a scene context that says there is nothing to grasp."""
+    return GraspResult(status=STATUS_NO_OBJECT, error=context, image_size=(rgb.shape[1], rgb.shape[0]),
+                       scene_context=context, oracle=oracle.name, model=oracle.model,
+                       method=options.method or config.method,
+                       refinements=tuple(sorted(refinements_of(options, config))),
+                       timings_s=_totals({"scp": scp_s, "grp": 0.0, "views": 0.0, "aggregate": 0.0, "refine": 0.0},
+                                         t0, scp_s))
 
 
 def _check_inputs(rgb: np.ndarray, depth: np.ndarray | None, intrinsics: Intrinsics | None) -> None:
@@ -179,6 +192,10 @@ def _finish(run: _Run, *, t0, scp_s, grp_s, stopped_early, crop, alpha_deg, intr
     timings = {"scp": scp_s, "grp": grp_s, "views": run.views_s}
     if not run.masks:
         timings.update(aggregate=0.0, refine=0.0)
+        reasons = [p.reason for p in run.picks]
+        if reasons and all(says_no_object(r) for r in reasons):
+            return GraspResult(status=STATUS_NO_OBJECT, error=reasons[0],
+                               timings_s=_totals(timings, t0, scp_s + run.wait_s), **common)
         return GraspResult(status=STATUS_FAILED, error=f"every one of the {len(run.picks)} picks was skipped",
                            timings_s=_totals(timings, t0, scp_s + run.wait_s), **common)
     t_agg = time.perf_counter()
@@ -188,6 +205,7 @@ def _finish(run: _Run, *, t0, scp_s, grp_s, stopped_early, crop, alpha_deg, intr
     timings.update(aggregate=t_ref - t_agg, refine=time.perf_counter() - t_ref)
     error = refined.pop("error", "")
     return GraspResult(status=STATUS_FAILED if error else STATUS_OK, error=error, pixel=agg.pixel,
+                       guess=_guess(run.picks) or refined.pop("guess", ""),
                        angle_rad=refined.pop("angle_rad", agg.angle_rad or 0.0), angle_source=agg.angle_source,
                        intersections=len(agg.intersections), timings_s=_totals(timings, t0, scp_s + run.wait_s),
                        **refined, **common)
@@ -212,14 +230,22 @@ def _refine(run: _Run, pixel: tuple[float, float], angle_rad: float, intrinsics:
                 p_camera=depth_refinement.deproject(at, z, intrinsics))
 
 
+def _guess(picks) -> str:
+    """Why the grasp is a fallback guess ("" when it is not): every pick that counted pointed at nothing seen."""
+    counted = [p for p in picks if not p.skipped]
+    if counted and all(p.guess for p in counted):
+        return f"the oracle saw no grasp region in any of its {len(counted)} views: {counted[0].explanation}"
+    return ""
+
+
 def _place(run: _Run, pixel: tuple[float, float], angle_rad: float, intrinsics: Intrinsics) -> dict:
     """The refined method's placement on the part (:mod:`~reasoner_agent.method.refined`)."""
     focal = (intrinsics.fx + intrinsics.fy) / 2.0
     p = place(run.depth, pixel, angle_rad, focal_px=focal, refinements=run.refinements, config=run.config)
     if p.depth_m <= 0.0:
         return dict(refined_pixel=p.pixel, angle_rad=p.angle_rad, depth_note=p.note or "no valid depth at the grasp",
-                    error=p.error)
-    return dict(refined_pixel=p.pixel, angle_rad=p.angle_rad, depth_m=p.depth_m, z_p_m=p.z_p_m,
+                    error=p.error, guess=p.guess)
+    return dict(refined_pixel=p.pixel, angle_rad=p.angle_rad, depth_m=p.depth_m, z_p_m=p.z_p_m, guess=p.guess,
                 clearance_px=focal * run.config.r_ee_m / p.depth_m, depth_note=p.note, error=p.error,
                 width_m=p.width_m, p_camera=depth_refinement.deproject(p.pixel, p.depth_m, intrinsics))
 

@@ -45,6 +45,7 @@ class Placed:
     note: str = ""
     error: str = ""
     width_m: float | None = None
+    guess: str = ""
 
 
 def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, focal_px: float,
@@ -63,8 +64,8 @@ def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, fo
         at, note = out.pixel, out.note
     surface = surface_at(depth, at, focal_px=focal_px, settings=settings)
     if surface is None:  # no part in sight: the paper's point, as the picks gave it
-        return Placed(pixel=at, angle_rad=angle_rad, depth_m=z_p, z_p_m=z_p,
-                      note=note or "no part in the depth map near the grasp")
+        return Placed(pixel=at, angle_rad=angle_rad, depth_m=z_p, z_p_m=z_p, note=note,
+                      guess="the depth map shows no part near the picks' point: it stays as the picks gave it")
     at = surface.point if "depth_on_part" in refinements else at
     if "surface_axis" in refinements:
         axis = top_axis(surface, radius_m=settings.axis_radius_m)
@@ -78,10 +79,11 @@ def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, fo
     return placed
 
 
-def _centred(surface: Surface, at, across_rad: float) -> tuple[float, float]:
-    lo, hi = run_along(surface.top, surface.origin, at, across_rad)
+def _centred(surface: Surface, at, direction_rad: float) -> tuple[float, float]:
+    """``at`` moved along ``direction_rad`` to the middle of the top surface's run through it."""
+    lo, hi = run_along(surface.top, surface.origin, at, direction_rad)
     mid = (lo + hi) / 2.0
-    return (at[0] + mid * math.cos(across_rad), at[1] + mid * math.sin(across_rad))
+    return (at[0] + mid * math.cos(direction_rad), at[1] + mid * math.sin(direction_rad))
 
 
 def _depth_near(depth: np.ndarray, at, surface: Surface) -> float:

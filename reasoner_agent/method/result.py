@@ -16,6 +16,7 @@ from shared.messages import Pick
 
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
+STATUS_NO_OBJECT = "no_object"  # the oracle finds nothing to grasp: no grasp, honestly
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,6 +34,7 @@ class PickRecord:
     skipped: bool = False
     reason: str = ""
     wait_s: float = 0.0
+    guess: bool = False  # the oracle saw nothing of the grasp region in this view and pointed towards it
 
     def to_wire(self) -> Pick:
         return Pick(round=self.round, grid=self.grid, cell=-1 if self.cell is None else self.cell,
@@ -42,7 +44,8 @@ class PickRecord:
     def to_dict(self) -> dict:
         return {"index": self.index, "round": self.round, "grid": list(self.grid), "cell": self.cell,
                 "polygon": [list(p) for p in self.polygon], "explanation": self.explanation,
-                "skipped": self.skipped, "reason": self.reason, "wait_s": self.wait_s}
+                "skipped": self.skipped, "reason": self.reason, "wait_s": self.wait_s,
+                "guess": self.guess}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,7 +54,11 @@ class GraspResult:
 
     ``pixel`` and ``angle_rad`` come from the picks; ``refined_pixel`` and
     ``depth_m`` from the depth refinement (equal to ``pixel`` and the depth
-    there when it is off; ``depth_m`` 0 without depth). ``clearance_px`` is
+    there when it is off); ``depth_m``, ``z_p_m`` and ``p_camera`` are None
+    without depth (or without a valid depth near the grasp). ``status``
+    ``no_object`` says the oracle found nothing to grasp (``error`` says
+    what it saw); ``guess`` is non-empty when the grasp is a fallback the
+    method took for want of anything better, and says why. ``clearance_px`` is
     r(z*) at the refined depth. ``intersections`` counts the IoU masks added
     (s). ``alpha_deg`` is the angle that decided the orientation refinement
     (None when it did not run); ``timings_s`` has scp, grp, views, aggregate,
@@ -67,11 +74,11 @@ class GraspResult:
     angle_rad: float = 0.0
     angle_source: str = "centres"
     refined_pixel: tuple[float, float] = (0.0, 0.0)
-    depth_m: float = 0.0
-    z_p_m: float = 0.0
+    depth_m: float | None = None
+    z_p_m: float | None = None
     clearance_px: float = 0.0
     depth_note: str = ""
-    p_camera: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    p_camera: tuple[float, float, float] | None = None
     picks: tuple[PickRecord, ...] = ()
     scene_context: str = ""
     stopped_early: bool = False
@@ -86,6 +93,7 @@ class GraspResult:
     method: str = "paper"
     refinements: tuple[str, ...] = ()
     width_m: float | None = None  # refined: the part's width between the fingers (gripper_width)
+    guess: str = ""
 
     @property
     def ok(self) -> bool:
@@ -106,12 +114,13 @@ class GraspResult:
             "pixel": list(self.pixel), "angle_deg": self.angle_deg, "angle_rad": self.angle_rad,
             "angle_source": self.angle_source, "refined_pixel": list(self.refined_pixel),
             "depth_m": self.depth_m, "z_p_m": self.z_p_m, "clearance_px": self.clearance_px,
-            "depth_note": self.depth_note, "p_camera": list(self.p_camera),
+            "depth_note": self.depth_note, "p_camera": None if self.p_camera is None else list(self.p_camera),
             "picks": [p.to_dict() for p in self.picks], "scene_context": self.scene_context,
             "stopped_early": self.stopped_early, "crop": None if self.crop is None else list(self.crop),
             "alpha_deg": self.alpha_deg, "intersections": self.intersections, "queries": self.queries,
             "skipped_picks": self.skipped_picks, "timings_s": dict(self.timings_s),
             "oracle": self.oracle, "model": self.model, "method": self.method,
             "refinements": list(self.refinements), "width_m": self.width_m,
+            "guess": self.guess,
         }
 

@@ -95,4 +95,4 @@ def record(view: GridView, answer: CellAnswer, *, width: int, height: int) -> Pi
     if polygon is None:
         return PickRecord(cell=cell, skipped=True, reason=f"cell {cell} lies outside the image", **base)
     corners = tuple((float(u), float(v)) for u, v in polygon)
-    return PickRecord(cell=cell, polygon=corners, **base)
+    return PickRecord(cell=cell, polygon=corners, guess=answer.guess, **base)

@@ -56,11 +56,13 @@ def aim_offset(index: int, length: float) -> float:
     return AIMS[index % len(AIMS)] * SPREAD * length / 2.0
 
 
-def choose_cell(centres: np.ndarray, shares: np.ndarray, part: PartAxis | None, *, index: int) -> int | None:
+def choose_cell(centres: np.ndarray, shares: np.ndarray, part: PartAxis | None, *, index: int,
+                along_weight: float = ALONG_WEIGHT) -> int | None:
     """The cell pick ``index`` takes: among the cells whose ``shares`` of the part
     reach MIN_SHARE of the best, the one whose centre (``centres`` (n, 2)) lies
     nearest the part's axis and its aim point; the best-share cell when there is
-    no ``part`` axis; None when no cell holds any of the part."""
+    no ``part`` axis; None when no cell holds any of the part. ``along_weight``
+    1 takes the candidate nearest the aim point itself."""
     shares = np.asarray(shares, dtype=np.float64)
     best = float(shares.max()) if shares.size else 0.0
     if best <= 0.0:
@@ -72,5 +74,5 @@ def choose_cell(centres: np.ndarray, shares: np.ndarray, part: PartAxis | None, 
     direction = np.asarray(part.direction)
     along = offset @ direction
     across = offset @ np.array([-direction[1], direction[0]])
-    cost = across**2 + ALONG_WEIGHT * (along - aim_offset(index, part.length)) ** 2
+    cost = across**2 + along_weight * (along - aim_offset(index, part.length)) ** 2
     return int(candidates[int(np.argmin(cost))])

@@ -13,9 +13,11 @@ the point is a bar along the axis of that length in the image (the hint's
 ``length_px``; ``part_length_rel`` × the object's image diameter for an
 annotation without one) and a quarter of that across. Picks choose among the
 cells that show the bar the way an LMM that sees the part does
-(:mod:`~reasoner_agent.oracles.along_part`), aiming at the annotated point
-and either side of it along the part: their centres spread along the axis,
-which the paper's PCA reads. With ``aim="centre"`` (or ``part_length_rel``
+(:mod:`~reasoner_agent.oracles.along_part`), each the cell nearest its aim
+point: the annotated point, then either side of it along the part, so that
+their centres spread along the axis, which the paper's PCA reads, and centre
+on the annotation (``aim="along"`` takes any cell along the part, nearest
+its axis, as an LMM that sees the part but not the point). With ``aim="centre"`` (or ``part_length_rel``
 0 and no length) every pick is the cell holding the annotated point itself.
 A symmetric part (a round cap) has no axis to spread along: its picks aim
 at the point. This is the ceiling of the method: perfect answers, as a
@@ -36,12 +38,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.along_part import PartAxis, choose_cell
+from reasoner_agent.oracles.along_part import ALONG_WEIGHT, PartAxis, choose_cell
 from reasoner_agent.oracles.base import CellAnswer, GridView, OracleError, PixelAnnotation, SceneHint
 from shared.errors import ConfigError
 
 PART_ASPECT = 4.0  # the annotated part's length over its width
-AIMS = ("along", "centre")
+AIMS = ("points", "along", "centre")
 
 NO_HINT = ("the annotation oracle only works in simulation, on frames with the scene's grasp annotations "
            "(a SceneHint from shared.annotations.project_annotations); use the geometric or an LMM oracle otherwise")
@@ -57,7 +59,9 @@ class AnnotationConfig:
     # Length of the annotated part along its axis, of the object's image diameter; picks
     # choose among the cells that show it. 0: every pick is the cell of the centre.
     part_length_rel: float = 0.5
-    aim: str = "along"  # "along": picks spread along the part; "centre": every pick the cell of the point
+    # "points": each pick the cell nearest its aim point on the part (the annotated point, then either
+    # side of it); "along": any cell along the part, nearest its axis; "centre": the cell of the point.
+    aim: str = "points"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -102,13 +106,14 @@ class AnnotationOracle:
         u, v = self._noisy_centre(target, view)
         label = f" ({target.label})" if target.label else ""
         length = self._part_length(target, view)
-        cell, share = None, 0.0
+        cell, share, inside = None, 0.0, True
         if length > 0.0:
             direction = (float(np.cos(target.angle_rad)), float(np.sin(target.angle_rad)))
             part = PartAxis(centre=(u, v), direction=direction, length=length)
             shares = part_shares(view.cells_px, part)
             centres = np.asarray(view.cells_px, dtype=np.float64).mean(axis=1)
-            cell = choose_cell(centres, shares, part, index=view.index)
+            cell = choose_cell(centres, shares, part, index=view.index,
+                               along_weight=1.0 if self.config.aim == "points" else ALONG_WEIGHT)
             share = 0.0 if cell is None else float(shares[cell] / shares.sum())
         if cell is not None:
             explanation = (f"This cell shows {share:.0%} of the annotated grasp part{label} "
@@ -117,7 +122,8 @@ class AnnotationOracle:
             cell, inside = nearest_cell(view.cells_px, u, v)
             where = "lies in this cell" if inside else "lies outside this view; this is the nearest cell"
             explanation = f"The annotated grasp{label} at ({u:.0f}, {v:.0f}) px {where}."
-        return CellAnswer(cell=cell, explanation=explanation, raw_reply=f"GRID_CELL: {cell}\nEXPLANATION: {explanation}")
+        return CellAnswer(cell=cell, explanation=explanation, raw_reply=f"GRID_CELL: {cell}\nEXPLANATION: {explanation}",
+                          guess=share == 0.0 and not inside)
 
     def close(self) -> None:
         """Nothing to release."""

@@ -12,6 +12,7 @@ Oracles must be thread-safe: the picks of one round are sent concurrently.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -21,7 +22,8 @@ from shared.annotations import PixelAnnotation, SceneHint
 from shared.errors import OracleGraspError
 
 # The hint types are part of the oracle seam: oracles import them from here.
-__all__ = ["CellAnswer", "GridView", "Oracle", "OracleError", "OracleUnavailable", "PixelAnnotation", "SceneHint"]
+__all__ = ["NO_OBJECT", "CellAnswer", "GridView", "Oracle", "OracleError", "OracleUnavailable", "PixelAnnotation",
+           "SceneHint", "says_no_object"]
 
 
 class OracleError(OracleGraspError):
@@ -59,10 +61,27 @@ class GridView:
         return self.cols * self.rows
 
 
+# How an oracle says that it sees nothing to grasp: a scene context, or a GRP
+# error, beginning with these words (an LMM's own wording is matched too, see says_no_object).
+NO_OBJECT = "No object to grasp"
+_NO_OBJECT_WORDS = re.compile(
+    r"^\s*(none\b|no object|nothing\b)|\b(there is|there are|i see|i can see|contains?|shows?) (no|not any) "
+    r"(graspable |principal |single |clear |visible )?(object|item|thing|tool)s?\b|\bnothing (to grasp|graspable)\b|"
+    r"\bno (graspable|principal) (object|item)", re.IGNORECASE)
+
+
+def says_no_object(text: str) -> bool:
+    """True when a scene context or a GRP error says there is nothing to grasp."""
+    return bool(_NO_OBJECT_WORDS.search(text or ""))
+
+
 @dataclass(frozen=True, kw_only=True)
 class CellAnswer:
     """A GRP answer. ``cell`` is None when no valid cell could be read from the
-    replies (the pick is then skipped and recorded, with ``error`` saying why)."""
+    replies (the pick is then skipped and recorded, with ``error`` saying why;
+    an error that :func:`says_no_object` means the oracle sees nothing to
+    grasp). ``guess``: the oracle saw nothing of the grasp region in the view
+    and answered the cell towards where it should be."""
 
     cell: int | None
     explanation: str = ""
@@ -70,6 +89,7 @@ class CellAnswer:
     attempts: int = 1
     error: str = ""
     wait_s: float = 0.0  # time spent waiting on the oracle (network, model)
+    guess: bool = False
 
 
 @runtime_checkable

@@ -4,7 +4,8 @@ cell runs end to end with no network and no weights.
 It finds the principal object (:mod:`~reasoner_agent.oracles.segmentation`),
 its handle-like part or the stable centre of its body
 (:mod:`~reasoner_agent.oracles.shape`), and answers a GRP with a cell that
-shows that grasp region: by default, as an LMM that sees the part picks,
+shows that grasp region (or, when it sees no object to grasp,
+:mod:`~reasoner_agent.oracles.no_object`, says so instead of answering): by default, as an LMM that sees the part picks,
 one of the cells holding a fair share of it, chosen along its axis with the
 pick's number (:mod:`~reasoner_agent.oracles.along_part`), so the centres of
 a run spread along the part; with ``picks="best-share"``, the cell holding
@@ -35,7 +36,8 @@ import cv2
 import numpy as np
 
 from reasoner_agent.oracles.along_part import PartAxis, choose_cell
-from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
+from reasoner_agent.oracles.base import NO_OBJECT, CellAnswer, GridView, SceneHint
+from reasoner_agent.oracles.no_object import no_object_reason
 from reasoner_agent.oracles.segmentation import SegmentationConfig, resize_to, work_scale, work_size
 from reasoner_agent.oracles.shape import ObjectShape, analyse
 from reasoner_agent.oracles.wording import describe_shape, explain_pick
@@ -58,6 +60,7 @@ class _Source:
     work_from_original: np.ndarray
     grey: np.ndarray  # work resolution, for matching views to it
     has_depth: bool
+    no_object: str = ""  # why there is nothing to grasp ("" when there is an object)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -69,6 +72,7 @@ class _ViewHeat:
     shape: ObjectShape
     peak: tuple[float, float] | None  # the region's centre in view work pixels (may lie outside); None: no object
     part: PartAxis | None  # the region's axis in view work pixels
+    no_object: str = ""
 
 
 class Memo(Generic[T]):
@@ -142,7 +146,10 @@ class GeometricOracle:
         """One sentence on the object of ``image`` (the original RGB frame) from its shape.
         Raises ValueError when ``image`` is not (H, W, 3) uint8."""
         _check_rgb(image, "image")
-        return describe_shape(self._source(image, None, np.array([[1.0, 0, 0], [0, 1.0, 0]])).shape)
+        source = self._source(image, None, np.array([[1.0, 0, 0], [0, 1.0, 0]]))
+        if source.no_object:
+            return f"{NO_OBJECT}: {source.no_object}."
+        return describe_shape(source.shape)
 
     def pick_cell(self, view: GridView, *, prompt: str) -> CellAnswer:
         """A cell of ``view`` that shows the grasp region (see the module docstring).
@@ -151,6 +158,9 @@ class GeometricOracle:
         _check_rgb(view.raw, "view.raw")
         key = _digest(view.raw, view.depth, view.view_from_original)
         found = self._views.get(key, lambda: self._view_heat(view))
+        if found.no_object:
+            return CellAnswer(cell=None, error=f"{NO_OBJECT}: {found.no_object}", wait_s=time.perf_counter() - started,
+                              explanation=f"{NO_OBJECT}: {found.no_object}.")
         cells = _cells_in_work(view, found.work_from_original)
         scores = _cell_scores(found.heat, cells)
         in_view = found.peak is not None and float(scores.sum()) > 1e-3
@@ -158,13 +168,12 @@ class GeometricOracle:
             part = found.part if self.picks == "along-part" else None
             cell = choose_cell(cells.mean(axis=1), scores, part, index=view.index)
             share = float(scores[cell] / scores.sum())
-        else:  # nothing of the region in view: the cell towards it, or the middle
-            target = found.peak or ((found.heat.shape[1] - 1) / 2.0, (found.heat.shape[0] - 1) / 2.0)
-            cell = int(np.argmin(np.linalg.norm(cells.mean(axis=1) - np.asarray(target), axis=1)))
+        else:  # nothing of the region in view: the cell towards it, marked as a guess
+            cell = int(np.argmin(np.linalg.norm(cells.mean(axis=1) - np.asarray(found.peak), axis=1)))
             share = 0.0
         explanation = explain_pick(found.shape, share=share, in_view=in_view)
         return CellAnswer(cell=cell, explanation=explanation, raw_reply=f"GRID_CELL: {cell}\nEXPLANATION: {explanation}",
-                          wait_s=time.perf_counter() - started)
+                          wait_s=time.perf_counter() - started, guess=not in_view)
 
     def close(self) -> None:
         """Forget every analysed image."""
@@ -211,9 +220,11 @@ def _check_rgb(image: np.ndarray, name: str) -> None:
 def _analysed(rgb: np.ndarray, depth: np.ndarray | None, view_from_original: np.ndarray,
               config: SegmentationConfig) -> _Source:
     scale = work_scale(rgb.shape, config.work_side_px)
-    grey = cv2.cvtColor(resize_to(np.ascontiguousarray(rgb), scale), cv2.COLOR_RGB2GRAY)
-    return _Source(shape=analyse(rgb, depth, config), grey=grey, has_depth=depth is not None,
-                   work_from_original=_compose(_work_from_view(scale), view_from_original))
+    small = resize_to(np.ascontiguousarray(rgb), scale)
+    shape = analyse(rgb, depth, config)
+    return _Source(shape=shape, grey=cv2.cvtColor(small, cv2.COLOR_RGB2GRAY), has_depth=depth is not None,
+                   work_from_original=_compose(_work_from_view(scale), view_from_original),
+                   no_object=no_object_reason(small, shape))
 
 
 def _warped(source: _Source, view_from_source: np.ndarray, work_from_original: np.ndarray,
@@ -227,7 +238,8 @@ def _warped(source: _Source, view_from_source: np.ndarray, work_from_original: n
         centre = np.array([(xs * heat_source).sum(), (ys * heat_source).sum(), 1.0])
         peak = (float(view_from_source[0] @ centre), float(view_from_source[1] @ centre))
         part = source.shape.part.mapped(view_from_source) if source.shape.part is not None else None
-    return _ViewHeat(heat=heat, work_from_original=work_from_original, shape=source.shape, peak=peak, part=part)
+    return _ViewHeat(heat=heat, work_from_original=work_from_original, shape=source.shape, peak=peak, part=part,
+                     no_object=source.no_object)
 
 
 def _digest(rgb: np.ndarray, depth: np.ndarray | None, view_from_original: np.ndarray) -> bytes:

@@ -60,7 +60,7 @@ def _frame_outputs(key: str, frame: RgbdFrame) -> list[Output]:
 
 def _grasp_outputs(key: str, grasp: Grasp) -> list[Output]:
     out = [(f"/{key}/annotations", conv.grasp_annotations(grasp))]
-    if grasp.status == "ok":
+    if grasp.status == "ok" and grasp.p_world is not None:  # a grasp without depth has no point in the world
         out.append((TF_TOPIC, conv.grasp_transforms(grasp)))
     return out
 

@@ -114,7 +114,8 @@ def grasp_annotations(grasp: Grasp) -> fm.ImageAnnotations:
         points += [_segment(u, v, dx, dy, AXIS_HALF_LENGTH_PX, ts, _GREEN),
                    _segment(u, v, -dy, dx, FINGER_HALF_LENGTH_PX, ts, _BLUE)]
         circles = [_circle(grasp.pixel, 8.0, ts, _YELLOW), _circle(grasp.refined_pixel, 12.0, ts, _RED)]
-        caption += f", depth {grasp.depth_m:.3f} m, {grasp.queries} queries"
+        depth = "no depth" if grasp.depth_m is None else f"depth {grasp.depth_m:.3f} m"
+        caption += f", {depth}, {grasp.queries} queries" + (f", GUESS: {grasp.guess}" if grasp.guess else "")
     else:
         caption += f" ({grasp.error})"
     text = fm.TextAnnotation(timestamp=ts, position=fm.Point2(x=8.0, y=20.0), text=caption, font_size=14.0,
