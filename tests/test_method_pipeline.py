@@ -153,7 +153,7 @@ def test_skipped_picks_are_recorded_and_all_skipped_is_a_failure():
     failed = predict_grasp(RGB, oracle=ScriptedOracle(answers=[None] * 12), depth=np.ones((480, 640), np.float32),
                            intrinsics=K)
     assert failed.status == "failed" and "skipped" in failed.error and failed.queries == 6
-    assert failed.depth_m == 0.0 and failed.p_camera == (0.0, 0.0, 0.0)
+    assert failed.depth_m is None and failed.p_camera is None  # null, not a point at 0 m
 
 
 def test_depth_refinement_moves_the_grasp_onto_the_near_surface_and_deprojects():

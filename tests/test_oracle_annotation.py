@@ -176,9 +176,9 @@ def test_projected_simulation_annotation_picks_the_rendered_marker():
         assert oracle.pick_cell(grid, prompt="").cell == cell_of(cols.mean(), rows.mean(), grid)
 
 
-def test_default_picks_show_the_part_and_spread_along_its_axis():
+def test_picks_along_the_part_show_it_and_spread_along_its_axis():
     grids = [view(c, r, index=i) for i, (c, r) in enumerate((c, r) for c in range(5, 10) for r in range(5, 10))]
-    oracle = AnnotationOracle()
+    oracle = AnnotationOracle(AnnotationConfig(aim="along"))
     part = PartAxis(centre=(401.3, 122.8), direction=(np.cos(0.3), np.sin(0.3)), length=0.5 * 180.0)
     centres = []
     for g in grids:
@@ -193,6 +193,10 @@ def test_default_picks_show_the_part_and_spread_along_its_axis():
     assert abs((angle - 0.3 + np.pi / 2) % np.pi - np.pi / 2) < np.radians(10)
     assert eigval[1] > 6 * eigval[0]  # spread along the axis, not across it
     assert np.hypot(*(centres.mean(axis=0) - (401.3, 122.8))) < 25  # still centred on the annotation
+    aimed = np.array([grids[i].cells_px[AnnotationOracle().pick_cell(grids[i], prompt="").cell].mean(axis=0)
+                      for i in range(len(grids))])
+    # The default aims each pick at its own point: centred on the annotation far closer.
+    assert np.hypot(*(aimed.mean(axis=0) - (401.3, 122.8))) < 0.7 * np.hypot(*(centres.mean(axis=0) - (401.3, 122.8)))
     point = AnnotationOracle(POINT)
     assert len({point.pick_cell(g, prompt="").cell for g in grids[:3]}) == 1  # point picks: one spot
     with pytest.raises(ConfigError, match="part_length_rel"):

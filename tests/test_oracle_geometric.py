@@ -22,7 +22,7 @@ import pytest
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles import geometric, make_oracle
 from reasoner_agent.oracles.along_part import MIN_SHARE
-from reasoner_agent.oracles.base import GridView, Oracle, PixelAnnotation, SceneHint
+from reasoner_agent.oracles.base import GridView, Oracle, PixelAnnotation, SceneHint, says_no_object
 from reasoner_agent.oracles.geometric import GeometricOracle
 from reasoner_agent.oracles.segmentation import SegmentationConfig
 from shared.errors import ConfigError
@@ -326,12 +326,12 @@ def test_describe_speaks_of_colour_shape_and_handle_side():
     assert "on its left" in GeometricOracle().describe(hammer.rgb, prompt="")  # the shaft, not the head
 
 
-def test_empty_scene_gives_the_middle_cell():
+def test_empty_scene_says_there_is_no_object():
     plain = draw("box", bg="uniform", colour=(200, 195, 185), noise=3)  # the box has the table's colour
     oracle = GeometricOracle()
-    assert oracle.describe(plain.rgb, prompt="").startswith("No distinct object")
+    assert says_no_object(oracle.describe(plain.rgb, prompt=""))
     answer = oracle.pick_cell(grid_view(plain.rgb, None, 3, 3), prompt="")
-    assert answer.cell == 4 and "No object" in answer.explanation
+    assert answer.cell is None and says_no_object(answer.error)  # no confident middle cell
 
 
 def test_answers_are_deterministic_and_the_hint_is_ignored():
