@@ -28,8 +28,8 @@ import mujoco
 import numpy as np
 
 from arm_agent import franka
-from arm_agent.room import SCENES, add_textured_table, seeded_lights
 from arm_agent.objects import LIBRARY, SceneObject, get_object, jitter_palette
+from arm_agent.room import SCENES, add_textured_table, seeded_lights
 from shared.errors import ConfigError
 
 TABLE_TOP_Z = 0.0

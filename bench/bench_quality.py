@@ -29,9 +29,9 @@ from bench_oracles import render  # noqa: E402
 
 from arm_agent.objects import object_names  # noqa: E402
 from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
-from reasoner_agent.oracles.annotation import AnnotationOracle  # noqa: E402
-from reasoner_agent.oracles.geometric import GeometricOracle  # noqa: E402
-from shared.cell.metrics import grasp_errors, mae, mean_std, rmse  # noqa: E402
+from reasoner_agent.oracles.geometric.annotation import AnnotationOracle  # noqa: E402
+from reasoner_agent.oracles.geometric.oracle import GeometricOracle  # noqa: E402
+from shared.clients.metrics import grasp_errors, mae, mean_std, rmse  # noqa: E402
 from shared.messages import REFINEMENTS, GraspOptions  # noqa: E402
 
 ORACLES = {"annotation": AnnotationOracle, "geometric": GeometricOracle}

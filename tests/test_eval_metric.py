@@ -15,8 +15,9 @@ import pytest
 
 from arm_agent.truth import camera_frame
 from arm_agent.world import World
-from shared.annotations import PixelAnnotation, SceneHint, pixel_to_camera, project_annotations
-from shared.cell.metrics import grasp_errors, json_safe
+from shared.annotations import PixelAnnotation, SceneHint, project_annotations
+from shared.projection import pixel_to_camera
+from shared.clients.metrics import grasp_errors, json_safe
 from shared.messages import Intrinsics
 
 K = Intrinsics(fx=600.0, fy=600.0, cx=320.0, cy=240.0)

@@ -13,7 +13,7 @@ from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.geometry import aggregate, as_polygon
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.method.refined import place
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from shared.messages import REFINEMENTS, GraspOptions, Intrinsics
 
 K = Intrinsics(fx=600.0, fy=600.0, cx=319.5, cy=239.5)

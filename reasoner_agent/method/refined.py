@@ -29,7 +29,7 @@ import numpy as np
 from reasoner_agent.method import depth as depth_refinement
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.surface import Surface, SurfaceSettings, on_part, run_along, surface_at, top_axis
-from shared.annotations import wrap_half_turn
+from shared.projection import wrap_half_turn
 
 
 @dataclass(frozen=True, kw_only=True)
