@@ -207,7 +207,7 @@ def test_dead_lmm_server_fails_the_grasp_and_frames_still_flow(client_settings, 
         assert agent.frames.latest("overhead").header.seq == 2
     assert grasp.status == "failed" and grasp.oracle == "openai" and grasp.model == "fake-vision"
     assert "could not answer" in grasp.error and url in grasp.error
-    assert grasp.p_world == (0.0, 0.0, 0.0) and grasp.depth_m == 0.0
+    assert grasp.p_world is None and grasp.depth_m is None  # no point: null, not the origin
 
 
 # --------------------------------------------------------------------------- robustness
