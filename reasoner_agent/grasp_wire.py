@@ -35,19 +35,20 @@ def grasp_message(result: GraspResult, frame: RgbdFrame, *, request_id: str, seq
                   timings_s: dict[str, float], error: str = "") -> Grasp:
     """The Grasp of ``result`` computed on ``frame``. ``error`` (a deadline
     missed) turns an ok result into a failed one, keeping its fields."""
-    has_point = result.ok and result.depth_m > 0.0
-    status = "failed" if (error or not result.ok) else "ok"
+    has_point = result.ok and result.depth_m is not None and result.p_camera is not None
+    status = "failed" if error else result.status
     return Grasp(
         header=Header.now(seq=seq, stamp_ns=frame.header.stamp_ns),
         request_id=request_id, frame=frame_ref(frame), status=status, error=error or result.error,
         pixel=_pair(result.pixel), refined_pixel=_pair(result.refined_pixel), angle_rad=float(result.angle_rad),
-        depth_m=float(result.depth_m) if has_point else 0.0,
-        p_camera=_triple(result.p_camera) if has_point else (0.0, 0.0, 0.0),
-        p_world=p_world_from_camera(result.p_camera, frame.T_world_camera) if has_point else (0.0, 0.0, 0.0),
+        depth_m=float(result.depth_m) if has_point else None,
+        p_camera=_triple(result.p_camera) if has_point else None,
+        p_world=p_world_from_camera(result.p_camera, frame.T_world_camera) if has_point else None,
         picks=result.wire_selections(), scene_context=result.scene_context, stopped_early=result.stopped_early,
         queries=result.queries, skipped_picks=result.skipped_picks,
         timings_s={**{k: float(v) for k, v in result.timings_s.items()}, **timings_s},
         oracle=result.oracle, model=result.model, method=result.method, refinements=list(result.refinements),
+        guess=result.guess,
     )
 
 
@@ -73,14 +74,16 @@ def result_from_grasp(grasp: Grasp, *, r_ee_m: float) -> GraspResult:
     one), as a GraspResult. The clearance circle, not on the wire, is r(z*)
     for ``r_ee_m``; per-pick wait times are not on the wire either."""
     k = grasp.frame.intrinsics
-    ok = grasp.status == "ok"
+    # Zeros stand for "none" in grasps recorded before null did.
+    depth = grasp.depth_m if grasp.depth_m else None
     picks = tuple(SelectionRecord(index=i, round=p.round, grid=tuple(p.grid), cell=None if p.cell < 0 else p.cell,
                              polygon=tuple(map(tuple, p.polygon)), explanation=p.explanation, skipped=p.skipped,
                              reason=p.reason) for i, p in enumerate(grasp.picks))
     return GraspResult(
-        status="ok" if ok else "failed", error=grasp.error, image_size=(grasp.frame.width, grasp.frame.height),
-        pixel=grasp.pixel, angle_rad=grasp.angle_rad, refined_pixel=grasp.refined_pixel, depth_m=grasp.depth_m,
-        clearance_px=(k.fx + k.fy) / 2.0 * r_ee_m / grasp.depth_m if grasp.depth_m > 0 else 0.0,
-        p_camera=grasp.p_camera, picks=picks, scene_context=grasp.scene_context, stopped_early=grasp.stopped_early,
+        status=grasp.status, error=grasp.error, image_size=(grasp.frame.width, grasp.frame.height),
+        pixel=grasp.pixel, angle_rad=grasp.angle_rad, refined_pixel=grasp.refined_pixel, depth_m=depth,
+        clearance_px=(k.fx + k.fy) / 2.0 * r_ee_m / depth if depth else 0.0,
+        p_camera=grasp.p_camera if depth else None, picks=picks, guess=grasp.guess, method=grasp.method,
+        refinements=tuple(grasp.refinements), scene_context=grasp.scene_context, stopped_early=grasp.stopped_early,
         queries=grasp.queries, skipped_picks=grasp.skipped_picks, timings_s=dict(grasp.timings_s),
         oracle=grasp.oracle, model=grasp.model)

@@ -229,9 +229,9 @@ class Grasp:
     pixel: tuple[float, float] = (0.0, 0.0)  # (u, v) before depth refinement
     refined_pixel: tuple[float, float] = (0.0, 0.0)
     angle_rad: float = 0.0  # principal axis in the image (x right, y down), [−π/2, π/2); fingers close across it
-    depth_m: float = 0.0  # refined depth; 0 = none
-    p_camera: Vec3 = (0.0, 0.0, 0.0)  # OpenCV convention: x right, y down, z forward
-    p_world: Vec3 = (0.0, 0.0, 0.0)
+    depth_m: float | None = None  # refined depth; None = none (no depth map, or no valid depth at the grasp)
+    p_camera: Vec3 | None = None  # OpenCV convention: x right, y down, z forward; None without depth
+    p_world: Vec3 | None = None
     picks: list[CellSelection] = field(default_factory=list)
     scene_context: str = ""
     stopped_early: bool = False
@@ -242,6 +242,7 @@ class Grasp:
     model: str = ""
     method: str = ""  # the method that made it (METHODS); "" when none ran
     refinements: list[str] = field(default_factory=list)  # those of "refined" that were on
+    guess: str = ""  # non-empty: the grasp is a fallback guess, and why (the oracle saw nothing to pick, ...)
 
     def __post_init__(self) -> None:
         _require(self.status in GRASP_STATUSES, "status", f"one of {list(GRASP_STATUSES)}")
@@ -346,12 +347,16 @@ class SimState:
 @dataclass(frozen=True, kw_only=True)
 class GraspAnnotation:
     """A human-like grasp in the object frame: centre (m), closing-free axis
-    (unit vector along the part the hand wraps), opening width (m)."""
+    (unit vector along the part the hand wraps), opening width (m), the
+    part's length along the axis (m; 0 = not given). A ``symmetric`` part
+    (a round cap) can be taken from any direction: its axis says nothing."""
 
     center: Vec3
     axis: Vec3
     width_m: float
     label: str = ""
+    length_m: float = 0.0
+    symmetric: bool = False
 
 
 # Names in SimModel.library that start with this are scanned objects (an optional library), not primitives.
