@@ -56,7 +56,7 @@ def describe_grasp(grasp: Grasp) -> str:
     the refined one, where depth refinement moved it, comes second)."""
     u, v = grasp.pixel
     ru, rv = grasp.refined_pixel
-    refined = f", refined ({ru:.0f}, {rv:.0f}) at {grasp.depth_m:.3f} m" if grasp.depth_m > 0 else ""
+    refined = f", refined ({ru:.0f}, {rv:.0f}) at {grasp.depth_m:.3f} m" if grasp.depth_m is not None else ""
     early = "stopped early" if grasp.stopped_early else "no early stop"
     where = f"{grasp.frame.camera} frame {grasp.frame.header.seq}"
     return (f"grasp {grasp.request_id!r} on {where}: pixel ({u:.0f}, {v:.0f}) {math.degrees(grasp.angle_rad):+.0f}°"

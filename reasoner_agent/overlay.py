@@ -10,6 +10,8 @@
   stop, angle, depth), in the corner where it hides least of the object;
 - a legend of the marks (grasp point, refined point, the axis the fingers
   close across), in another free corner.
+- a fallback guess (``GraspResult.guess``) says so in an orange band along
+  the bottom, so that nobody takes it for a grasp the oracle saw.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ HEAT_RGB = np.array([230.0, 30.0, 30.0])
 GRASP_RGB = (30, 110, 255)
 REFINED_RGB = (40, 220, 60)
 OUTLINE_RGB = (150, 20, 20)
+GUESS_RGB = (255, 160, 0)
 SHIFT = 4  # sub-pixel drawing: coordinates × 16
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 
@@ -62,7 +65,9 @@ def render_overlay(rgb: np.ndarray, result: GraspResult, *, object_name: str = "
         _draw_grasp(image, result, scale)
     header = header_lines(result, object_name=object_name, verdict=verdict)
     legend = legend_lines(result) if result.ok else []
-    layout = plan_layout(image.shape, scale, object_region(result), header=header, legend=legend)
+    band = _guess_band(image, result.guess, scale) if result.guess else None
+    layout = plan_layout(image.shape, scale, object_region(result), header=header, legend=legend,
+                         keep_clear=[band] if band is not None else [])
     _panel(image, layout.header, header, scale)
     if layout.legend is not None:
         _panel(image, layout.legend, legend, scale)
@@ -105,7 +110,7 @@ def _draw_grasp(image: np.ndarray, result: GraspResult, scale: float) -> None:
     du, dv = half * math.cos(result.angle_rad), half * math.sin(result.angle_rad)
     thick = max(2, round(2 * scale))
     cv2.line(image, _pt(u - du, v - dv), _pt(u + du, v + dv), GRASP_RGB, thick, cv2.LINE_AA, SHIFT)
-    refined = result.depth_m > 0.0
+    refined = result.depth_m is not None
     ru, rv = result.refined_pixel
     if refined:
         cv2.line(image, _pt(u, v), _pt(ru, rv), (255, 255, 255), 1, cv2.LINE_AA, SHIFT)
@@ -153,7 +158,7 @@ def header_lines(result: GraspResult, *, object_name: str, verdict: PickVerdict 
     if result.ok:
         parts = [f"{result.oracle}/{result.model}" if result.model else result.oracle, f"{result.queries} queries",
                  "stopped early" if result.stopped_early else "no early stop", f"theta {result.angle_deg:+.1f} deg"]
-        if result.depth_m > 0.0:
+        if result.depth_m is not None:
             parts.append(f"z {result.depth_m:.3f} m")
         lines.append(("  |  ".join(parts), TEXT_RGB, ""))
     else:
@@ -163,7 +168,7 @@ def header_lines(result: GraspResult, *, object_name: str, verdict: PickVerdict 
 
 def legend_lines(result: GraspResult) -> list[Line]:
     lines: list[Line] = [("grasp point", TEXT_RGB, "dot")]
-    if result.depth_m > 0.0:
+    if result.depth_m is not None:
         lines.append(("refined point (depth)", TEXT_RGB, "refined"))
     lines.append(("axis: the fingers close across it", TEXT_RGB, "axis"))
     return lines
@@ -182,10 +187,11 @@ def object_region(result: GraspResult) -> Box | None:
 
 
 def plan_layout(shape: tuple[int, ...], scale: float, region: Box | None, *, header: list[Line],
-                legend: list[Line]) -> Layout:
-    """Header and legend each in the corner where they cover least of ``region`` (and not each other)."""
+                legend: list[Line], keep_clear: list[Box] = ()) -> Layout:
+    """Header and legend each in the corner where they cover least of ``region`` (and not each other, nor
+    the boxes of ``keep_clear``)."""
     height, width = shape[:2]
-    avoid = [region] if region is not None else []
+    avoid = ([region] if region is not None else []) + list(keep_clear)
     header_box = _place(_panel_size(header, scale), width, height, avoid)
     legend_box = _place(_panel_size(legend, scale), width, height, [*avoid, header_box]) if legend else None
     return Layout(header=header_box, legend=legend_box)
@@ -240,3 +246,16 @@ def _mark(image: np.ndarray, mark: str, cell: Box, scale: float) -> None:
     radius = (cell[3] - cell[1]) / 2 - 2
     cv2.circle(image, _pt(cx, cy), round((radius + 1) * (1 << SHIFT)), (255, 255, 255), -1, cv2.LINE_AA, SHIFT)
     cv2.circle(image, _pt(cx, cy), round(radius * (1 << SHIFT)), colour, -1, cv2.LINE_AA, SHIFT)
+
+
+
+def _guess_band(image: np.ndarray, why: str, scale: float) -> Box:
+    """The orange band along the bottom that says the grasp is a fallback guess; its box."""
+    font_scale = 0.45 * max(scale, 0.6)
+    text = f"GUESS, not seen: {why}"
+    (tw, th), base = cv2.getTextSize(text, FONT, font_scale, 1)
+    pad = max(3, round(4 * scale))
+    top = image.shape[0] - th - base - 2 * pad
+    cv2.rectangle(image, (0, top), (image.shape[1] - 1, image.shape[0] - 1), GUESS_RGB, -1)
+    cv2.putText(image, text, (pad, top + th + pad), FONT, font_scale, (0, 0, 0), 1, cv2.LINE_AA)
+    return 0, top, image.shape[1], image.shape[0]

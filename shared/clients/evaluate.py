@@ -23,13 +23,12 @@ from shared.clients import report
 from shared.clients.client import StepTimeout, WorkcellClient
 from shared.clients.demo import OUTCOME_OVERLAY_S, add_workcell_arguments, default_out, workcell_options, workcell_specs
 from shared.clients.launcher import AgentDied, ProcessGroup, interrupt_on_sigterm
-from shared.clients.metrics import axis_error_deg, closest
+from shared.clients.metrics import grasp_errors, json_safe
 from shared.clients.object_names import arm_library, resolve_objects
 from shared.clients.progress import Progress
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.messages import METHODS, REFINEMENTS, Grasp, GraspOptions, SimModel, SimState, replace
-from shared.projection import pixel_to_camera
 from shared.session import AgentRuntime
 
 # The paper's ablations (Table 2: w/o GR, w/o OR, w/o BE; Table 1: w/o SCP).
@@ -54,7 +53,8 @@ class Trial:
     variant: str
     status: str
     error: str = ""
-    pos_err_mm: float | None = None  # 3D, camera frame, to the closest annotation centre
+    pos_err_mm: float | None = None  # 3D, camera frame, to the visible surface at the closest annotation's pixel
+    pos_centre_mm: float | None = None  # the same to that annotation's 3-D centre inside the part (former metric)
     nrmse_x100: float | None = None  # image: pixel distance / bounding-circle diameter ×10²
     ori_err_deg: float | None = None
     stopped_early: bool = False
@@ -65,16 +65,16 @@ class Trial:
 
 
 def score(grasp: Grasp, hint: SceneHint, **ident) -> Trial:
+    """One grasp scored with :func:`shared.clients.metrics.grasp_errors`."""
     if grasp.status != "ok" or not hint.annotations:
         return Trial(status=grasp.status, error=grasp.error or "no annotations in view", **ident)
-    anns = hint.annotations
-    i_px, d_px = closest(grasp.pixel, [(a.u, a.v) for a in anns])
-    ann_cam = [pixel_to_camera(a.u, a.v, a.depth_m, grasp.frame.intrinsics) for a in anns]
-    pos_mm = closest(grasp.p_camera, ann_cam)[1] * 1000 if grasp.depth_m > 0 else None
+    has_point = grasp.depth_m is not None and grasp.depth_m > 0
+    e = grasp_errors(pixel=grasp.pixel, angle_rad=grasp.angle_rad, p_camera=grasp.p_camera if has_point else None,
+                     hint=hint, intrinsics=grasp.frame.intrinsics)
     return Trial(
-        status="ok", pos_err_mm=pos_mm, nrmse_x100=100 * d_px / hint.object_diameter_px if hint.object_diameter_px else None,
-        ori_err_deg=axis_error_deg(grasp.angle_rad, anns[i_px].angle_rad), stopped_early=grasp.stopped_early,
-        queries=grasp.queries, runtime_s=grasp.timings_s.get("total"), **ident,
+        status="ok", pos_err_mm=e.pos_mm, pos_centre_mm=e.pos_centre_mm, nrmse_x100=e.nrmse_x100,
+        ori_err_deg=e.ori_deg, stopped_early=grasp.stopped_early, queries=grasp.queries,
+        runtime_s=grasp.timings_s.get("total"), **ident,
     )
 
 
@@ -139,7 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="'all' (the bundled library, the default), 'libero' (the scanned library, with the 'objects' "
                         "extra), or a comma list of objects and object files, e.g. mug,frying_pan,"
                         "libero:red_coffee_mug,cup.xml (underscores for spaces; checked before the cell starts)")
-    p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object (default: %(default)s)")
+    p.add_argument("--trials", type=int, default=4,
+                   help="trials (seeded scenes) per object (default: %(default)s; one trial moves the figures by "
+                        "~2 mm)")
     p.add_argument("--method", choices=METHODS, default="paper",
                    help="paper: ORACLE-Grasp as published (the default); refined: with the refinements that use "
                         "colour and depth (with --ablation, each left out in turn)")
@@ -189,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     results = report.tables(rows, oracle=args.oracle, wall_s=time.monotonic() - start)
     paths = report.write(out, rows, results, sheet)
     if args.json:
-        print(json.dumps(results))
+        print(json.dumps(json_safe(results), allow_nan=False))
     else:
         print(paths["markdown"].read_text())
         print(f"results: {paths['json']}  {paths['markdown']}  figure sheet: {paths.get('sheet', '(none)')}")
