@@ -24,17 +24,21 @@ from reasoner_agent.oracles.fake_replies import target_responder
 from reasoner_agent.oracles.fake_server import FakeLmmServer
 from shared import codec
 from shared.cell.launcher import free_port
+from shared.cell.rereason.recorded import frames_for, read_jobs
 from shared.cli import main as cli_main
 from shared.images import decode_depth_m, decode_rgb
-from shared.messages import Grasp, GraspOptions, GraspRequest, RgbdFrame, replace
+from shared.messages import Grasp, GraspOptions, GraspRequest, Header, RgbdFrame, replace
 from shared.recording import well_known as wk
 from shared.recording.series import group_series
 from shared.recording.writer import RecordingWriter, WriterConfig
 from tests.conftest import REPO, agent_env
+from tests.helpers.samples import all_messages, rgbd_frame
 
 # An off-centre point of every view: a prompt that misstates the grid (columns and rows
 # swapped) sends the server's answer to another cell, as it would a model's.
 TARGET = (0.3, 0.62)
+S = 1_000_000_000
+T0 = 1_765_000_000 * S
 SWAPPED = {"numbering": "The image is divided into a grid of {rows} columns and {columns} rows. The number of every "
                         "cell is written inside it, from 0 at the top-left, up to {last_cell}. Answer with that number."}
 
@@ -192,3 +196,32 @@ def test_split_names_group_by_recording(tmp_path):
     assert group_series([tmp_path / "a.mcap"]) == [a]
     assert group_series([a[2], a[0], tmp_path / "b.mcap"]) == [[a[0], a[2]], [tmp_path / "b.mcap"]]
     assert np.all([len(g) == 1 for g in group_series([tmp_path / "ab_000.mcap", tmp_path / "b.mcap"])])
+
+
+def test_the_reader_pairs_requests_grasps_and_frames(tmp_path):
+    """Each request gets the frame its grasp names (two may share one), else the first of its camera
+    with stamp >= not_before; a payload that does not decode is counted and left out."""
+
+    frames = [replace(rgbd_frame(), header=Header(seq=i, stamp_ns=i * S)) for i in range(4)]
+    ref = next(m for m in all_messages() if m.SCHEMA == "oracle.Grasp").frame
+    def grasp(rid: str, frame: RgbdFrame) -> Grasp:
+        return Grasp(header=Header(), request_id=rid, frame=replace(ref, camera=frame.camera, header=frame.header))
+    def request(rid: str, not_before_s: int) -> GraspRequest:
+        return GraspRequest(header=Header(), request_id=rid, camera="overhead", not_before_ns=not_before_s * S)
+    traffic = [("camera/overhead/rgbd", frames[0]), ("request/overhead", request("a", 0)),
+               ("camera/overhead/rgbd", frames[1]), ("request/overhead", request("b", 1)),
+               ("grasp/overhead", grasp("a", frames[1])), ("grasp/overhead", grasp("b", frames[1])),
+               ("request/overhead", request("c", 2)), ("camera/overhead/rgbd", frames[2]),
+               ("camera/overhead/rgbd", frames[3]), ("request/overhead", request("d", 9))]
+    path = tmp_path / "synthetic.mcap"
+    with RecordingWriter(WriterConfig(path=path)) as writer:
+        for i, (key, msg) in enumerate(traffic):
+            writer.write(f"lab/{key}", codec.encode(msg), encoding=codec.zenoh_encoding(msg), log_time_ns=T0 + i,
+                         publish_time_ns=T0 + i)
+        writer.write("lab/grasp/overhead", b"\x00junk", encoding=codec.zenoh_encoding(Grasp), log_time_ns=T0 + 99,
+                     publish_time_ns=T0 + 99)
+    recording = read_jobs([path])
+    assert [j.request_id for j in recording.jobs] == ["a", "b", "c", "d"] and recording.malformed == 1
+    paired = {job.request_id: frame.header.seq if frame is not None else None
+              for job, frame, _ in frames_for(recording)}
+    assert paired == {"a": 1, "b": 1, "c": 2, "d": None}  # d: no frame late enough was recorded
