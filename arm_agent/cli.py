@@ -6,11 +6,11 @@ import argparse
 import sys
 
 from arm_agent.agent import ArmAgent, ArmConfig
-from arm_agent.cell import CellConfig
 from arm_agent.objects import add_object_file, get_object, object_names
 from arm_agent.objects.files import MESH_SUFFIXES, MJCF_SUFFIXES
 from arm_agent.room import SCENES
-from arm_agent.world import robot_mjcf_path
+from arm_agent.scene import robot_mjcf_path
+from arm_agent.workcell import WorkcellConfig
 from shared.errors import ConfigError
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
@@ -64,9 +64,9 @@ def _mjcf(value: str) -> str:
 
 def config_from_args(args: argparse.Namespace) -> ArmConfig:
     object_name = _first_object(args)
-    cell = CellConfig(seed=args.seed, object_name=object_name, realtime=args.realtime, speed=args.speed,
-                      robot_mjcf=args.robot_mjcf, room=args.scene)
-    return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s)
+    workcell = WorkcellConfig(seed=args.seed, object_name=object_name, realtime=args.realtime, speed=args.speed,
+                              robot_mjcf=args.robot_mjcf, room=args.scene)
+    return ArmConfig(world=args.world, arm=args.arm, workcell=workcell, grasp_timeout_s=args.grasp_timeout_s)
 
 
 def _first_object(args: argparse.Namespace) -> str:

@@ -30,7 +30,7 @@ from shared.errors import SchemaError
 from shared.messages import Grasp, GraspRequest, RgbdFrame, SimModel, SimState
 from shared.recording import well_known as wk
 from shared.recording.series import read_messages
-from shared.scene_state import state_at
+from shared.scene_state import WorldSnapshot, state_at
 
 STATE_RING = 64  # SimStates kept per world while streaming (the reasoner's ring)
 
@@ -52,14 +52,6 @@ class Job:
         if g is None or g.frame.width == 0:  # size 0: the grasp had no frame
             return None
         return g.frame.camera, g.frame.header.seq, g.frame.header.stamp_ns
-
-
-@dataclass(frozen=True, kw_only=True)
-class Scene:
-    """The simulated world a frame shows: its model and the state at the frame."""
-
-    model: SimModel
-    state: SimState
 
 
 @dataclass(kw_only=True)
@@ -105,7 +97,7 @@ def read_jobs(files: list[Path]) -> Recording:
     return recording
 
 
-def frames_for(recording: Recording) -> Iterator[tuple[Job, RgbdFrame | None, Scene | None]]:
+def frames_for(recording: Recording) -> Iterator[tuple[Job, RgbdFrame | None, WorldSnapshot | None]]:
     """Pass 2: every job with its frame and scene, in the order the frames come;
     then the jobs no frame was found for, with None."""
     named: dict[tuple[str, int, int], list[Job]] = {}
@@ -140,8 +132,8 @@ def _jobs_of(frame: RgbdFrame, named: dict[tuple[str, int, int], list[Job]], wai
     return jobs
 
 
-def _scene(frame: RgbdFrame, states: dict[str, deque[SimState]], models: dict[str, SimModel]) -> Scene | None:
+def _scene(frame: RgbdFrame, states: dict[str, deque[SimState]], models: dict[str, SimModel]) -> WorldSnapshot | None:
     world = frame.world or (next(iter(states)) if len(states) == 1 else "")
     state = state_at(list(states.get(world, ())), frame.header.stamp_ns)
     model = models.get(state.model_id) if state is not None else None
-    return Scene(model=model, state=state) if model is not None else None
+    return WorldSnapshot(model=model, state=state) if model is not None else None

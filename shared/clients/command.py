@@ -27,8 +27,8 @@ from typing import Any
 
 import zenoh
 
-from shared.cell.client import CellClient, StepTimeout
-from shared.cell.object_names import resolve_object
+from shared.clients.client import WorkcellClient, StepTimeout
+from shared.clients.object_names import resolve_object
 from shared.errors import ConfigError
 from shared.keys import Keys
 from shared.logs import setup_logging
@@ -128,7 +128,7 @@ def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> i
         if rt.stop.is_set():
             raise KeyboardInterrupt
 
-    client = CellClient(rt, arm=req.arm, world=req.world, camera=req.camera, watchdog=watchdog)
+    client = WorkcellClient(rt, arm=req.arm, world=req.world, camera=req.camera, watchdog=watchdog)
     scene: dict[str, Any] = {}
     if req.command in SCENE_COMMANDS:
         library = client.sim_model(timeout_s=req.arm_timeout_s).library
@@ -139,7 +139,7 @@ def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> i
     return _one_step(client, req, scene, out)
 
 
-def _picks(client: CellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
+def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
     base = new_request_id()
     command = "auto" if req.resets else "pick"
     extra = {**scene, "count": req.count} if command == "auto" else {}
@@ -160,7 +160,7 @@ def _picks(client: CellClient, req: CommandRequest, scene: dict[str, Any], out: 
     return EXIT_OK if all_ok else EXIT_FAILED
 
 
-def _one_step(client: CellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
+def _one_step(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
     rid = new_request_id()
     cmd = client.command(req.command, request_id=rid, camera=req.camera, **scene)
     if not req.wait:
