@@ -56,7 +56,10 @@ def recording(lmm, tmp_path_factory) -> Path:
                            "--oracle", "openai", "--base-url", lmm.base_url, "--model", "fake-vision",
                            "--out", str(out)], cwd=REPO, env=agent_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    return Path(json.loads(proc.stdout)["record"])
+    path = Path(json.loads(proc.stdout)["record"])
+    statuses = [(g.request_id, g.status, g.error) for _, g, _ in recorded_work(path)]
+    assert [s for _, s, _ in statuses] == ["ok", "ok"], statuses
+    return path
 
 
 def rereason(tmp_path: Path, *args: str) -> tuple[int, dict]:
