@@ -95,4 +95,4 @@ def record(view: GridView, answer: CellAnswer, *, width: int, height: int) -> Se
     if polygon is None:
         return SelectionRecord(cell=cell, skipped=True, reason=f"cell {cell} lies outside the image", **base)
     corners = tuple((float(u), float(v)) for u, v in polygon)
-    return SelectionRecord(cell=cell, polygon=corners, **base)
+    return SelectionRecord(cell=cell, polygon=corners, guess=answer.guess, **base)
