@@ -130,6 +130,8 @@ def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> i
             raise KeyboardInterrupt
 
     client = WorkcellClient(rt, arm=req.arm, world=req.world, camera=req.camera, watchdog=watchdog)
+    # The token comes up before the arm listens for commands; its first ArmState comes after.
+    client.arm_states.wait(lambda s: True, req.arm_timeout_s, f"ArmState from arm {req.arm!r} (still starting?)")
     scene: dict[str, Any] = {}
     if req.command in SCENE_COMMANDS:
         library = client.sim_model(timeout_s=req.arm_timeout_s).library
