@@ -27,7 +27,7 @@ from arm_agent.objects import get_object, reset_names
 from arm_agent.objects.files import is_object_path
 from arm_agent.scene import OBJECT_BODY, OBJECT_JOINT, Scene, WorldConfig, build_spec, draw_scene
 from shared.errors import ConfigError
-from shared.messages import GraspAnnotation, Header, Pose, SimModel, SimState
+from shared.messages import GraspAnnotation, Header, Pose, SimModel, SimState, replace
 from shared.projection import pose_matrix
 
 
@@ -45,8 +45,7 @@ def annotation_to_world(grasp: GraspAnnotation, pose: Pose) -> GraspAnnotation:
     R, p = pose_matrix(pose)
     center = R @ np.asarray(grasp.center) + p
     axis = R @ np.asarray(grasp.axis)
-    return GraspAnnotation(center=tuple(float(v) for v in center), axis=tuple(float(v) for v in axis),
-                           width_m=grasp.width_m, label=grasp.label)
+    return replace(grasp, center=tuple(float(v) for v in center), axis=tuple(float(v) for v in axis))
 
 
 class World:
