@@ -283,7 +283,7 @@ class Grasp:
         _require_id(self.request_id, "request_id")
         # The contract's range is [−π/2, π/2); +π/2 is the same axis, so it is let in.
         _require(abs(self.angle_rad) <= math.pi / 2, "angle_rad", "an angle in [-π/2, π/2] rad")
-        _require(self.depth_m >= 0.0, "depth_m", "a depth ≥ 0 m (0 = none)")
+        _require(self.depth_m is None or self.depth_m >= 0.0, "depth_m", "a depth ≥ 0 m (or none)")
 
 
 @message

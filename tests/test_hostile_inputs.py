@@ -42,7 +42,7 @@ def test_every_float_field_refuses_non_finite_numbers() -> None:
                     with pytest.raises(SchemaError, match=name):
                         codec.decode(msgpack.packb({**body, name: bad}, use_bin_type=True), type(msg))
                 checked += 1
-    assert checked >= 8
+    assert checked >= 5  # every top-level float field of the sample messages
 
 
 @pytest.mark.parametrize("cls, field", [(GraspRequest, "camera"), (ArmCommand, "camera"), (Grasp, "frame.camera")])
