@@ -1,11 +1,14 @@
 """Find the principal object of an image, from its depth or from its colours.
 
-Two foreground models, tried in this order:
+Three foreground models, tried in this order:
 
 - depth: the dominant plane (the table) is fitted robustly to the inverse
   depth, which is affine in (u, v) for any plane seen by a pinhole camera, so
   no intrinsics are needed and crops or rotations of a view keep the model
   exact; the object is what stands above it;
+- texture: when the image border is textured (wood, cloth, a desk), the
+  object is cut from it by colour mixtures and a graph cut
+  (:mod:`~reasoner_agent.oracles.background`);
 - colour: the background is learnt from the image borders (a smooth colour
   surface plus a few border colour clusters, so gradients and two-tone tables
   both fit; a colour on only a small share of the border is an object running
@@ -24,6 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from reasoner_agent.oracles.background import separate_from_background, textured_border
 from shared.errors import ConfigError
 
 L_WEIGHT = 0.5  # lightness counts half: shadows and shading change L far more than hue
@@ -73,7 +77,7 @@ class Foreground:
     """The object mask at work resolution, with what told it apart."""
 
     mask: np.ndarray | None  # (h, w) bool; None when nothing stands out
-    source: str  # "depth", "colour" or "none"
+    source: str  # "depth", "texture", "colour" or "none"
     height_m: float = 0.0  # depth source: the object's top above the table plane
     height: np.ndarray | None = None  # depth source: (h, w) metres above the plane, 0 off the object
 
@@ -109,10 +113,12 @@ def find_object(rgb: np.ndarray, depth: np.ndarray | None, config: SegmentationC
             if component is not None:
                 height = np.where(component, height, 0.0).astype(np.float32)
                 return Foreground(mask=component, source="depth", height_m=float(height.max()), height=height)
-    component = principal_component(_colour_foreground(rgb, config), min_area=min_area)
+    textured = textured_border(rgb, border_frac=config.border_frac)
+    mask = separate_from_background(rgb, border_frac=config.border_frac) if textured else _colour_foreground(rgb, config)
+    component = principal_component(mask, min_area=min_area)
     if component is None:
         return Foreground(mask=None, source="none")
-    return Foreground(mask=component, source="colour")
+    return Foreground(mask=component, source="texture" if textured else "colour")
 
 
 def _depth_foreground(depth: np.ndarray, config: SegmentationConfig) -> tuple[np.ndarray, np.ndarray] | None:
