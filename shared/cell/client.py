@@ -90,6 +90,7 @@ class CellClient:
     def __init__(self, rt: AgentRuntime, *, arm: str = "panda", world: str = "cell", camera: str = "overhead",
                  watchdog: Callable[[], None] = lambda: None) -> None:
         self.rt, self.arm, self.world, self.camera = rt, arm, world, camera
+        self._watchdog = watchdog
         self.results, self.grasps, self.states, self.arm_states = (_Mailbox(watchdog) for _ in range(4))
         k = rt.keys
         rt.subscribe(k.arm_result(arm), PickResult, self.results.put)
@@ -163,6 +164,17 @@ class CellClient:
                     self.rt.put(self.rt.keys.request(self.camera), due[0])
         finally:
             self.watch.end()
+
+    def wait_camera_frame(self, *, timeout_s: float = 60.0) -> None:
+        """Return once the camera has put a frame: a cold camera fetches and compiles the scene
+        (textured meshes take seconds), and a first request before that finds no frame."""
+        frames = _Mailbox(self._watchdog)
+        sub = self.rt.session.declare_subscriber(self.rt.keys.camera_rgbd(self.camera),
+                                                 lambda _sample: frames.put("", True))
+        try:
+            frames.wait(lambda _m: True, timeout_s, f"a frame of camera {self.camera!r}")
+        finally:
+            sub.undeclare()
 
     def latest_state(self, *, timeout_s: float = 10.0) -> SimState:
         """The newest SimState, waiting for a first one if none came yet."""

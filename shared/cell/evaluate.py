@@ -167,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                 AgentRuntime(role="eval", settings=cell.settings, handle_signals=False) as rt:
             client = CellClient(rt, watchdog=cell.check)
             client.latest_state(timeout_s=60)
+            client.wait_camera_frame()
             library = client.sim_model().library
             objects = _objects(args.objects, library)
             progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
