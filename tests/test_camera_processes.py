@@ -19,8 +19,8 @@ from shared import codec
 from shared.images import decode_depth_m
 from shared.keys import Keys
 from shared.messages import ArmCommand, Grasp, GraspRequest, Header, PickResult, Pose, RgbdFrame, SimModel, SimState
-from tests.conftest import REPO, agent_env
 from tests.helpers.inbox import Inbox
+from tests.helpers.processes import REPO, agent_env
 
 WORLD = "proc"
 SPEED, LIFT = 0.05, 0.12  # m/s, m: the box rises for 2.4 s of sim time

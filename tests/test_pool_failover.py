@@ -13,13 +13,13 @@ from contextlib import ExitStack, contextmanager
 
 import pytest
 
-from reasoner_agent.oracles.fake_server import FakeLmmServer
-from shared.cell.synthetic import SyntheticCell
+from reasoner_agent.oracles.fakes.server import FakeLmmServer
+from shared.clients.synthetic import SyntheticWorkcell
 from shared.messages import Grasp
 from shared.pool_messages import GraspClaim
 from shared.session import AgentRuntime
-from tests.conftest import REPO, agent_env
 from tests.helpers.inbox import Inbox
+from tests.helpers.processes import REPO, agent_env
 from tests.test_pool import wait_members
 from tests.test_reasoner_agent import KEYS
 
@@ -46,7 +46,7 @@ def reasoner_processes(endpoint: str, base_url: str, idents: list[str]):
                 proc.wait()
 
 
-def kill_claimant_during(cell: SyntheticCell, claims: Inbox, procs: dict, picks: int, kill_at: int):
+def kill_claimant_during(cell: SyntheticWorkcell, claims: Inbox, procs: dict, picks: int, kill_at: int):
     """Ask ``picks`` times in a row; SIGKILL the reasoner that claims pick ``kill_at`` (1-based).
     Returns (answers, seconds from the kill to the survivor's claim)."""
     answers, failover = [], []
@@ -76,7 +76,7 @@ def run_fault(client_settings, zenoh_router, *, picks: int, kill_at: int):
         claims = Inbox(rt.session, KEYS.pool_claim("*"), GraspClaim)
         procs = stack.enter_context(reasoner_processes(zenoh_router.endpoint, server.base_url, ["ra", "rb"]))
         wait_members(rt.session, 2)
-        cell = SyntheticCell(rt, camera="cellcam")
+        cell = SyntheticWorkcell(rt, camera="cellcam")
         answers, failover = kill_claimant_during(cell, claims, procs, picks, kill_at)
         counts = collections.Counter()
         with pytest.raises(TimeoutError):  # every grasp on the bus, a second one for a request included

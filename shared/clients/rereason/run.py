@@ -24,16 +24,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from shared.annotations import AnnotationError, project_annotations
-from shared.cell.progress import Progress
-from shared.cell.report import annotate_overlay
-from shared.cell.rereason import report
-from shared.cell.rereason.method import Reasoner, method_side
-from shared.cell.rereason.compare import Row, compare, over, summarise
-from shared.cell.rereason.recorded import Job, Recording, Scene, frames_for, read_jobs
 from shared.cli import OneLineParser
+from shared.clients.progress import Progress
+from shared.clients.report import annotate_overlay
+from shared.clients.rereason import report
+from shared.clients.rereason.compare import Row, compare, over, summarise
+from shared.clients.rereason.method import Reasoner, method_side
+from shared.clients.rereason.recorded import Job, Recording, frames_for, read_jobs
 from shared.errors import ConfigError, OracleGraspError
 from shared.messages import Grasp, RgbdFrame
 from shared.recording.series import group_series
+from shared.scene_state import WorldSnapshot
 
 PROG = "oracle-grasp rereason"
 
@@ -111,7 +112,7 @@ def rereason(config: RereasonConfig, reasoner: Reasoner) -> int:
     return 1 if failed else 0
 
 
-def _one(recording: Recording, job: Job, frame: RgbdFrame | None, scene: Scene | None, reasoner: Reasoner,
+def _one(recording: Recording, job: Job, frame: RgbdFrame | None, scene: WorldSnapshot | None, reasoner: Reasoner,
          state: _Run, sheet: int) -> Row:
     if frame is None:
         why = ("the recording holds no frame of the request" if job.request is not None
@@ -134,7 +135,7 @@ def _one(recording: Recording, job: Job, frame: RgbdFrame | None, scene: Scene |
     return row
 
 
-def _with_annotations(jpeg: bytes, scene: Scene | None, grasp: Grasp) -> bytes:
+def _with_annotations(jpeg: bytes, scene: WorldSnapshot | None, grasp: Grasp) -> bytes:
     """The overlay with the scene's ground-truth grasps in red, as the eval's figure sheet draws them."""
     if scene is None:
         return jpeg
@@ -204,7 +205,7 @@ def build_parser(side) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from shared.cell.demo import default_out
+    from shared.clients.demo import default_out
 
     side = method_side()
     args = build_parser(side).parse_args(argv)
