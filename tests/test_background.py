@@ -8,9 +8,9 @@ import pytest
 
 from arm_agent.world import World, WorldConfig
 from camera_agent.render import RenderConfig, SceneRenderer, load_model
-from reasoner_agent.oracles.background import separate_from_background, textured_border
-from reasoner_agent.oracles.segmentation import SegmentationConfig
-from reasoner_agent.oracles.shape import analyse
+from reasoner_agent.oracles.geometric.background import separate_from_background, textured_border
+from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig
+from reasoner_agent.oracles.geometric.shape import analyse
 
 BORDER = SegmentationConfig().border_frac
 

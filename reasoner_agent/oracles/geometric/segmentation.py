@@ -8,7 +8,7 @@ Three foreground models, tried in this order:
   exact; the object is what stands above it;
 - texture: when the image border is textured (wood, cloth, a desk), the
   object is cut from it by colour mixtures and a graph cut
-  (:mod:`~reasoner_agent.oracles.background`);
+  (:mod:`~reasoner_agent.oracles.geometric.background`);
 - colour: the background is learnt from the image borders (a smooth colour
   surface plus a few border colour clusters, so gradients and two-tone tables
   both fit; a colour on only a small share of the border is an object running
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.background import separate_from_background, textured_border
+from reasoner_agent.oracles.geometric.background import separate_from_background, textured_border
 from shared.errors import ConfigError
 
 L_WEIGHT = 0.5  # lightness counts half: shadows and shading change L far more than hue
