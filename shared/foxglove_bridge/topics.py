@@ -58,7 +58,7 @@ def _frame_outputs(key: str, frame: RgbdFrame) -> list[Output]:
 
 def _grasp_outputs(key: str, grasp: Grasp) -> list[Output]:
     out = [(f"/{key}/annotations", conv.grasp_annotations(grasp))]
-    if grasp.status == "ok":
+    if grasp.status == "ok" and grasp.p_camera is not None:  # a grasp without depth has no point in space
         out += [(f"/{key}/pose", conv.grasp_pose(grasp)), (TF_TOPIC, conv.grasp_transforms(grasp))]
     else:
         out.append((LOG_TOPIC, fm.Log(timestamp=conv.timestamp(grasp.header.stamp_ns), level=fm.LogLevel.Warning,

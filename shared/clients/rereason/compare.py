@@ -81,7 +81,7 @@ def side(grasp: Grasp | None, scene: WorldSnapshot | None) -> Side:
     """The table's view of ``grasp``, scored against ``scene``'s annotations when there is one."""
     if grasp is None:
         return Side(status="missing", error="no grasp was recorded for this request")
-    has_point = grasp.status == "ok" and grasp.depth_m > 0
+    has_point = grasp.status == "ok" and grasp.depth_m is not None and grasp.depth_m > 0
     errors = _errors(grasp, scene) if grasp.status == "ok" else {}
     return Side(status=grasp.status, error=grasp.error, pixel=grasp.pixel if grasp.status == "ok" else None,
                 refined_pixel=grasp.refined_pixel if grasp.status == "ok" else None,
