@@ -22,6 +22,7 @@ oracle that cannot answer, all give a ``status="failed"`` Grasp whose
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -36,6 +37,7 @@ from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.result import GraspResult
 from reasoner_agent.oracles.base import Oracle
 from reasoner_agent.overlay import overlay_jpeg
+from reasoner_agent.overlay_outcomes import PickOutcomes
 from reasoner_agent.pool import PoolConfig, PoolMember
 from reasoner_agent.prompts import Prompts, load_prompts
 from reasoner_agent.reasoning import Method, Outcome, reason_on_frame
@@ -47,6 +49,19 @@ from shared.messages import Grasp, GraspRequest, Header, RgbdFrame, replace
 from shared.pool_messages import ReasonerStatus
 
 OVERLAY_ENCODING = "image/jpeg"
+
+
+def describe_grasp(grasp: Grasp) -> str:
+    """One log phrase for an ``ok`` grasp, naming its pixel as the Grasp and the demo do (the grasp pixel;
+    the refined one, where depth refinement moved it, comes second)."""
+    u, v = grasp.pixel
+    ru, rv = grasp.refined_pixel
+    refined = f", refined ({ru:.0f}, {rv:.0f}) at {grasp.depth_m:.3f} m" if grasp.depth_m is not None else ""
+    early = "stopped early" if grasp.stopped_early else "no early stop"
+    where = f"{grasp.frame.camera} frame {grasp.frame.header.seq}"
+    return (f"grasp {grasp.request_id!r} on {where}: pixel ({u:.0f}, {v:.0f}) {math.degrees(grasp.angle_rad):+.0f}°"
+            f"{refined}, {grasp.queries} queries ({grasp.skipped_picks} skipped), {early}, "
+            f"{grasp.timings_s.get('total', 0.0):.2f} s")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,6 +121,7 @@ class ReasonerAgent:
         self.pool = PoolMember(rt, config=self.config.pool, serves=self._serves, load=self._load,
                                accept=lambda req, wall: self.requests.offer("", req, received_wall_ns=wall),
                                status=self.status)
+        self.outcomes = PickOutcomes(rt, publish=self._put_overlay, quality=self.config.overlay_quality)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -118,6 +134,8 @@ class ReasonerAgent:
         self.rt.declare(self.rt.session.declare_subscriber(keys.grasp("*"), self._on_grasp))
         if self.hints is not None:
             self.hints.start()
+        if self.config.overlay:
+            self.outcomes.start()
         for cam in cameras:
             self.rt.subscribe(keys.camera_rgbd(cam), RgbdFrame, self._on_frame)
         self._workers = [threading.Thread(target=self._work, name=f"reasoner-worker-{i}", daemon=True)
@@ -136,6 +154,7 @@ class ReasonerAgent:
         for worker in self._workers:
             worker.join(timeout_s)
         self.pool.join(timeout_s)
+        self.outcomes.stop()
         self.log.info("reasoner: served %d grasps, %d stopped early, %d requests dropped",
                       self.served, self.stopped_early, self.dropped_requests)
 
@@ -320,10 +339,7 @@ class ReasonerAgent:
             self._latest[cam] = (key, payload)
         self.rt.put_bytes(key, payload, codec.zenoh_encoding(grasp))
         if grasp.status == "ok":
-            self.log.info("reasoner: grasp %r on %s frame %d: pixel (%.0f, %.0f), %d queries (%d skipped), "
-                          "%s, %.2f s", grasp.request_id, cam, grasp.frame.header.seq, *grasp.refined_pixel,
-                          grasp.queries, grasp.skipped_picks, "stopped early" if grasp.stopped_early else "no early stop",
-                          grasp.timings_s.get("total", 0.0))
+            self.log.info("reasoner: %s", describe_grasp(grasp))
         else:
             self.log.warning("reasoner: failed grasp %r on %s: %s", grasp.request_id, cam, grasp.error)
         if self.config.overlay and rgb is not None and result is not None:
@@ -332,7 +348,11 @@ class ReasonerAgent:
             except (cv2.error, RuntimeError, ValueError) as exc:  # the grasp is out; a picture is not worth a crash
                 self.log.warning("reasoner: no overlay for grasp %r: %s", grasp.request_id, exc)
                 return
-            self.rt.put_bytes(self.rt.keys.viz_grasp(cam), jpeg, OVERLAY_ENCODING, drop=True)
+            self._put_overlay(cam, jpeg)
+            self.outcomes.remember(grasp.request_id, cam, rgb, result)
+
+    def _put_overlay(self, camera: str, jpeg: bytes) -> None:
+        self.rt.put_bytes(self.rt.keys.viz_grasp(camera), jpeg, OVERLAY_ENCODING, drop=True)
 
     def _next_seq(self) -> int:
         with self._count_lock:

@@ -9,7 +9,7 @@ import pytest
 from arm_agent.world import World, WorldConfig
 from camera_agent.render import RenderConfig, SceneRenderer, load_model
 from reasoner_agent.oracles.geometric.background import separate_from_background, textured_border
-from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig
+from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, resize_to, work_scale
 from reasoner_agent.oracles.geometric.shape import analyse
 
 BORDER = SegmentationConfig().border_frac
@@ -53,3 +53,10 @@ def test_real_photo_cup_and_saucer_cut_from_the_wooden_table():
         assert mask[v, u], (u, v)
     for u, v in ((560, 40), (40, 380), (560, 380), (520, 200)):
         assert not mask[v, u], (u, v)
+
+
+def test_a_textured_scene_cuts_into_pieces_and_is_left_to_the_colour_model():
+    data = pytest.importorskip("skimage.data", reason="scikit-image ships the photographs")
+    for photo in (data.chelsea(), data.astronaut()):  # fur, a face: no object on a surface
+        work = resize_to(photo, work_scale(photo.shape, SegmentationConfig().work_side_px))  # as the oracle sees it
+        assert separate_from_background(work, border_frac=BORDER) is None

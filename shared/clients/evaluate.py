@@ -16,20 +16,19 @@ import json
 import sys
 import time
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 from shared.annotations import SceneHint, project_annotations
-
+from shared.cli_parser import CliParser
 from shared.clients import report
-from shared.clients.client import WorkcellClient, StepTimeout
-from shared.clients.demo import add_workcell_arguments, workcell_options, workcell_specs, default_out
+from shared.clients.client import StepTimeout, WorkcellClient
+from shared.clients.demo import OUTCOME_OVERLAY_S, add_workcell_arguments, default_out, workcell_options, workcell_specs
 from shared.clients.launcher import AgentDied, ProcessGroup, interrupt_on_sigterm
 from shared.clients.metrics import grasp_errors, json_safe
+from shared.clients.object_names import arm_library, resolve_objects
 from shared.clients.progress import Progress
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
-from shared.messages import (METHODS, REFINEMENTS, SCANNED_OBJECT_PREFIX, Grasp, GraspOptions, SimModel, SimState,
-                             replace)
+from shared.messages import METHODS, REFINEMENTS, Grasp, GraspOptions, SimModel, SimState, replace
 from shared.session import AgentRuntime
 
 # The paper's ablations (Table 2: w/o GR, w/o OR, w/o BE; Table 1: w/o SCP).
@@ -42,7 +41,6 @@ ABLATIONS: dict[str, GraspOptions] = {
 K_SWEEP = (3, 4, 5, 6)
 # Scene seed of trial t of the library's object i: --seed + 100·t + i, as bench/bench_oracles.py.
 SEED_STRIDE = 100
-SCANNED_SET = "libero"  # --objects libero: every scanned object the arm reports
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -102,7 +100,7 @@ def variants(ablation: bool, k_sweep: bool, *, method: str = "paper") -> dict[st
 
 
 def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
-              sheet: dict[str, bytes], *, method: str = "paper") -> list[Trial]:
+              sheet: dict[str, report.Tile], *, method: str = "paper") -> list[Trial]:
     scene = client.reset(object_name=obj, seed=seed)
     ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
     rows = []
@@ -112,6 +110,7 @@ def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dic
         rows.append(score(grasp, _hint(scene.model, state, grasp), variant=name, **ident))
         progress.step(f"{obj} #{trial} {name}")
     state = client.latest_state()
+    before = client.overlay_count()
     result, grasp = client.pick(options=GraspOptions(method=method))
     hint = _hint(scene.model, state, grasp) if grasp is not None else None
     if hint is not None:
@@ -119,9 +118,10 @@ def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dic
     else:
         row = Trial(status=result.status, error=result.reason, variant="full", **ident)
     rows.append(Trial(**{**asdict(row), "success": result.success, "lift_m": result.lift_height_m}))
-    jpeg = client.latest_overlay_jpeg()
-    if jpeg is not None and hint is not None and trial == 0:
-        sheet[obj] = report.annotate_overlay(jpeg, hint)
+    if hint is not None and trial == 0:
+        jpeg = client.wait_overlay(count=before + 2, timeout_s=OUTCOME_OVERLAY_S)
+        if jpeg is not None:
+            sheet[obj] = report.Tile(jpeg=report.annotate_overlay(jpeg, hint), success=result.success)
     progress.step(f"{obj} #{trial} pick: {'success' if result.success else result.status}")
     return rows
 
@@ -131,16 +131,20 @@ def _hint(model: SimModel, state: SimState, grasp: Grasp) -> SceneHint:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oracle-grasp eval", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = CliParser(prog="oracle-grasp eval",
+                  description="The paper's tables on the simulated object library: for every object and trial a "
+                              "seeded scene, the ablations on that same scene (grasp requests, no motion), then a "
+                              "real pick; errors against the scene's grasp annotations.")
     p.add_argument("--objects", default="all",
-                   help="'all' (the bundled library), 'libero' (the scanned library, with the 'objects' extra), or a "
-                        "comma list of objects and object files (e.g. mug,libero:red_coffee_mug,cup.xml)")
+                   help="'all' (the bundled library, the default), 'libero' (the scanned library, with the 'objects' "
+                        "extra), or a comma list of objects and object files, e.g. mug,frying_pan,"
+                        "libero:red_coffee_mug,cup.xml (underscores for spaces; checked before the cell starts)")
     p.add_argument("--trials", type=int, default=4,
-                   help="trials (seeded scenes) per object (one trial moves the figures by ~2 mm)")
+                   help="trials (seeded scenes) per object (default: %(default)s; one trial moves the figures by "
+                        "~2 mm)")
     p.add_argument("--method", choices=METHODS, default="paper",
-                   help="paper: ORACLE-Grasp as published; refined: with the refinements that use colour and depth "
-                        "(with --ablation, each left out in turn)")
+                   help="paper: ORACLE-Grasp as published (the default); refined: with the refinements that use "
+                        "colour and depth (with --ablation, each left out in turn)")
     p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
     p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
     add_workcell_arguments(p)
@@ -158,12 +162,14 @@ def main(argv: list[str] | None = None) -> int:
     interrupt_on_sigterm()
     try:
         opts = workcell_options(args, log_dir=out / "logs")
+        library = arm_library()
+        objects = resolve_objects(args.objects, library)  # before anything starts
     except OracleGraspError as exc:
         print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
         return 2
     extra = variants(args.ablation, args.k_sweep, method=args.method)
     rows: list[Trial] = []
-    sheet: dict[str, bytes] = {}
+    sheet: dict[str, report.Tile] = {}
     start = time.monotonic()
     try:
         with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as group, \
@@ -171,8 +177,6 @@ def main(argv: list[str] | None = None) -> int:
             client = WorkcellClient(rt, watchdog=group.check)
             client.latest_state(timeout_s=60)
             client.wait_camera_frame()
-            library = client.sim_model().library
-            objects = _objects(args.objects, library)
             progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
             for i, obj in enumerate(objects):
                 index = library.index(obj) if obj in library else i
@@ -194,20 +198,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"results: {paths['json']}  {paths['markdown']}  figure sheet: {paths.get('sheet', '(none)')}")
     return 0
 
-
-def _objects(spec: str, library: list[str]) -> list[str]:
-    """The objects ``--objects`` names: ``all`` (the bundled library), ``libero`` (the scanned one, when the arm
-    has it), or a comma list of names and object files (paths, made absolute: the arm agent opens them)."""
-    if spec in ("all", SCANNED_SET):
-        chosen = [n for n in library if n.startswith(SCANNED_OBJECT_PREFIX) == (spec == SCANNED_SET)]
-        if not chosen:
-            hint = "install it with pip install -e '.[objects]'" if spec == SCANNED_SET else "name objects with --objects a,b"
-            raise OracleGraspError(f"the arm reported no objects for --objects {spec}; {hint}")
-        return chosen
-    names = [s.strip() for s in spec.split(",") if s.strip()]
-    names = [str(Path(n).resolve()) if n not in library and Path(n).is_file() else n for n in names]
-    unknown = [n for n in names if library and n not in library and not Path(n).is_file()]
-    if unknown:
-        raise OracleGraspError(f"unknown objects {unknown}; the library has: {', '.join(library)}; "
-                               "or give an object file (.xml, .obj, .stl)")
-    return names

@@ -7,7 +7,15 @@ and dashes stand for spaces and case does not matter.
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 from shared.errors import ConfigError
+from shared.messages import SCANNED_OBJECT_PREFIX
+
+LIST_TIMEOUT_S = 60.0
+SCANNED_SET = "libero"  # --objects libero: every scanned object the arm has
 
 
 def _canonical(name: str) -> str:
@@ -23,23 +31,44 @@ def resolve_object(name: str, library: list[str]) -> str:
     return found
 
 
-def resolve_objects(spec: str, library: list[str]) -> list[str]:
-    """``'all'`` or a comma list (``mug,hammer,frying_pan``) as library names, in the order given.
+def arm_library() -> list[str]:
+    """The arm agent's object library, asked of the agent's own command (``arm --list-objects``):
+    a client checks names before it starts a cell, without importing the agent."""
+    try:
+        done = subprocess.run([sys.executable, "-m", "shared.cli", "arm", "--list-objects"], capture_output=True,
+                              text=True, timeout=LIST_TIMEOUT_S, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired as exc:
+        raise ConfigError(f"oracle-grasp arm --list-objects gave no answer within {LIST_TIMEOUT_S:g} s") from exc
+    names = [line.strip() for line in done.stdout.splitlines() if line.strip()]
+    if done.returncode != 0 or not names:
+        raise ConfigError(f"oracle-grasp arm --list-objects failed: {done.stderr.strip()[-300:] or 'no names'}")
+    return names
 
-    Every name is checked before any is used: the error lists all unknown ones.
-    """
-    if spec.strip() == "all":
-        return list(library)
+
+def resolve_objects(spec: str, library: list[str]) -> list[str]:
+    """The objects ``--objects`` names, in the order given: ``all`` (the bundled library), ``libero`` (the scanned
+    one, when the arm has it), or a comma list of names (``mug,frying_pan,libero:red_coffee_mug``) and object
+    files (paths, made absolute: the arm agent opens them). Every name is checked before any is used: the
+    ConfigError lists all unknown ones."""
+    if spec.strip() in ("all", SCANNED_SET):
+        chosen = [n for n in library if n.startswith(SCANNED_OBJECT_PREFIX) == (spec.strip() == SCANNED_SET)]
+        if not chosen:
+            hint = "install it with pip install -e '.[objects]'" if spec.strip() == SCANNED_SET else "name objects"
+            raise ConfigError(f"the arm has no objects for --objects {spec.strip()}; {hint}")
+        return chosen
     names = [n.strip() for n in spec.split(",") if n.strip()]
     if not names:
-        raise ConfigError(f"--objects {spec!r}: expected 'all' or a comma list of objects, e.g. mug,hammer")
+        raise ConfigError(f"--objects {spec!r}: expected 'all', '{SCANNED_SET}' or a comma list, e.g. mug,hammer")
     resolved, unknown = [], []
     for name in names:
         try:
             resolved.append(resolve_object(name, library))
         except ConfigError:
-            unknown.append(name)
+            if Path(name).is_file():
+                resolved.append(str(Path(name).resolve()))
+            else:
+                unknown.append(name)
     if unknown:
         raise ConfigError(f"unknown object{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
-                          f"the library has: {', '.join(library)}")
+                          f"the library has: {', '.join(library)}; or give an object file (.xml, .obj, .stl)")
     return resolved

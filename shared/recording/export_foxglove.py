@@ -54,6 +54,7 @@ def export_foxglove(source: Path | list[Path], output: Path, *, compression: str
         output.unlink(missing_ok=True)  # no half export left behind to be mistaken for a whole one
         raise
     writer.close()
-    log.info("exported %s → %s: %d messages on %d topics; left out %s", " ".join(map(str, sources)), output,
-             sum(stats.exported.values()), len(stats.exported), dict(stats.skipped) or "nothing")
+    # The CLI prints the table; the log only keeps it for debugging.
+    log.debug("exported %s → %s: %d messages on %d topics", " ".join(map(str, sources)), output,
+              sum(stats.exported.values()), len(stats.exported))
     return stats

@@ -8,8 +8,8 @@ it) settle which pixels belong to the object, so the boundary follows colour
 edges and the table's texture is explained by its own mixture.
 
 :func:`textured_border` tells whether the border has texture (its median
-gradient, grey levels per pixel at the analysis resolution); the plain
-table of the simulated cell has none. GrabCut runs on at most
+gradient, grey levels per pixel at the analysis resolution, pixel noise
+blurred away); the plain table of the simulated cell has none. GrabCut runs on at most
 ``CUT_SIDE_PX`` pixels a side: about half a second here.
 """
 
@@ -20,8 +20,16 @@ import numpy as np
 
 CUT_SIDE_PX = 160
 CUT_ITERATIONS = 4
-TEXTURE_LEVEL = 8.0  # median border gradient over which a background counts as textured
+# Median border gradient (grey levels per pixel, after a blur of TEXTURE_BLUR_PX that takes out pixel
+# noise) over which a background counts as textured. Measured at 320 px: wood and cloth tables 16–27,
+# the cup photo 20; the plain table 0 (1.5 with the realistic sensor's noise), noisy synthetic tables ≤ 8.
+TEXTURE_LEVEL = 10.0
+TEXTURE_BLUR_PX = 1.0
 OPEN_RING_FRAC = 0.15  # the band inside the border left to GrabCut as probably background
+# An object on a textured surface cuts out in one piece (its largest part holds all of the cut on the
+# textured renders and the cup photo); a textured scene (fur, a face, a crowd) cuts into fragments
+# (55 % for a cat, 81 % for a person): then the cut says nothing and the colour model judges.
+MIN_LARGEST_SHARE = 0.9
 
 
 def border_strip(shape: tuple[int, int], frac: float) -> np.ndarray:
@@ -34,13 +42,14 @@ def border_strip(shape: tuple[int, int], frac: float) -> np.ndarray:
 
 def textured_border(rgb: np.ndarray, *, border_frac: float) -> bool:
     """Whether the border of ``rgb`` (uint8) is textured rather than a smooth (shaded) surface."""
-    grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    grey = cv2.GaussianBlur(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32), (0, 0), TEXTURE_BLUR_PX)
     gradient = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1))
     return float(np.median(gradient[border_strip(grey.shape, border_frac)])) > TEXTURE_LEVEL
 
 
-def separate_from_background(rgb: np.ndarray, *, border_frac: float) -> np.ndarray:
-    """(h, w) bool: the pixels of ``rgb`` (uint8) that GrabCut does not explain as the border's background."""
+def separate_from_background(rgb: np.ndarray, *, border_frac: float) -> np.ndarray | None:
+    """(h, w) bool: the pixels of ``rgb`` (uint8) that GrabCut does not explain as the border's background;
+    None when the cut falls apart into pieces (a textured scene, not an object on a surface)."""
     h, w = rgb.shape[:2]
     scale = min(1.0, CUT_SIDE_PX / max(h, w))
     small = cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else rgb
@@ -55,4 +64,11 @@ def separate_from_background(rgb: np.ndarray, *, border_frac: float) -> np.ndarr
     except cv2.error:  # one colour everywhere: nothing to cut
         return np.zeros((h, w), bool)
     found = ((labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)).astype(np.float32)
-    return cv2.resize(found, (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
+    mask = cv2.resize(found, (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
+    return mask if largest_share(mask) >= MIN_LARGEST_SHARE else None
+
+
+def largest_share(mask: np.ndarray) -> float:
+    """The share of ``mask`` its largest 8-connected piece holds (0 for an empty mask)."""
+    n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    return float(stats[1:, cv2.CC_STAT_AREA].max() / mask.sum()) if n > 1 else 0.0

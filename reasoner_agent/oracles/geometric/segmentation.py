@@ -8,7 +8,8 @@ Three foreground models, tried in this order:
   exact; the object is what stands above it;
 - texture: when the image border is textured (wood, cloth, a desk), the
   object is cut from it by colour mixtures and a graph cut
-  (:mod:`~reasoner_agent.oracles.geometric.background`);
+  (:mod:`~reasoner_agent.oracles.geometric.background`), unless the cut
+  falls apart into pieces (a textured scene), when the colour model judges;
 - colour: the background is learnt from the image borders (a smooth colour
   surface plus a few border colour clusters, so gradients and two-tone tables
   both fit; a colour on only a small share of the border is an object running
@@ -113,9 +114,10 @@ def find_object(rgb: np.ndarray, depth: np.ndarray | None, config: SegmentationC
             if component is not None:
                 height = np.where(component, height, 0.0).astype(np.float32)
                 return Foreground(mask=component, source="depth", height_m=float(height.max()), height=height)
-    textured = textured_border(rgb, border_frac=config.border_frac)
-    mask = separate_from_background(rgb, border_frac=config.border_frac) if textured else _colour_foreground(rgb, config)
-    component = principal_component(mask, min_area=min_area)
+    cut = separate_from_background(rgb, border_frac=config.border_frac) \
+        if textured_border(rgb, border_frac=config.border_frac) else None
+    textured = cut is not None
+    component = principal_component(cut if textured else _colour_foreground(rgb, config), min_area=min_area)
     if component is None:
         return Foreground(mask=None, source="none")
     return Foreground(mask=component, source="texture" if textured else "colour")

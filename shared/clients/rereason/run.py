@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from shared.annotations import AnnotationError, project_annotations
-from shared.cli import OneLineParser
+from shared.cli_parser import CliParser
 from shared.clients.progress import Progress
 from shared.clients.report import annotate_overlay
 from shared.clients.rereason import report
@@ -196,7 +196,7 @@ input, 3 the oracle answered no request.
 
 
 def build_parser(side) -> argparse.ArgumentParser:
-    p = OneLineParser(prog=PROG, description="Run the method again on recorded frames and compare the grasps.",
+    p = CliParser(prog=PROG, description="Run the method again on recorded frames and compare the grasps.",
                 epilog=EPILOG + side.KEY_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(p)
     side.add_arguments(p)
