@@ -19,6 +19,7 @@ reasoner already serves keeps being served by it when its requester asks again
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 import time
@@ -59,6 +60,7 @@ class PoolMember:
     def __init__(self, rt, *, config: PoolConfig, serves: Callable[[str], bool], load: Callable[[], int],
                  accept: Callable[[GraspRequest, int], None], status: Callable[[], ReasonerStatus]) -> None:
         self.rt, self.config, self.ident = rt, config, rt.ident
+        self.log = logging.getLogger(f"oracle.reasoner.pool.{rt.ident}")
         self._serves, self._load, self._accept, self._status = serves, load, accept, status
         self.book = AuctionBook(window_s=config.window_s)
         self.members: set[str] = {self.ident}
@@ -68,6 +70,7 @@ class PoolMember:
         self._attempts: dict[str, int] = {}  # request id -> latest attempt won, while served here
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
+        self._abstain_until_s = 0.0
 
     def start(self) -> None:
         rt, keys = self.rt, self.rt.keys
@@ -79,9 +82,11 @@ class PoolMember:
         rt.subscribe(keys.pool_bid("*"), PoolBid, lambda _k, bid: self._events.put(("bid", bid)))
         rt.subscribe(keys.request("*"), GraspRequest, lambda _k, req: self._events.put(("request", req, time.time_ns())))
         rt.declare(rt.session.declare_queryable(keys.pool_status(self.ident), self._on_status_query))
+        # The token before the first bid, on the same session: the others know a member before its bids.
+        rt.declare(live.declare_token(keys.pool_member(self.ident)))
+        self._abstain_until_s = time.monotonic() + self.config.window_s
         self._thread = threading.Thread(target=self._run, name="reasoner-pool", daemon=True)
         self._thread.start()
-        rt.declare(live.declare_token(keys.pool_member(self.ident)))  # last: a member bids from now on
 
     def join(self, timeout_s: float) -> None:
         if self._thread is not None:
@@ -110,37 +115,48 @@ class PoolMember:
 
     def _run(self) -> None:
         while not self.rt.stop.is_set():
-            due = self.book.next_deadline_s()
-            timeout = 0.2 if due is None else min(0.2, max(0.002, due - time.monotonic()))
             try:
-                event = self._events.get(timeout=timeout)
-                while True:
-                    self._handle(event)
-                    event = self._events.get_nowait()
-            except queue.Empty:
-                pass
-            for key, winner in self.book.settle(time.monotonic()):
-                self._settled(key, winner)
+                self._step()
+            except Exception:  # noqa: BLE001 - a bug in one event must not take the reasoner out of the pool
+                self.log.exception("pool: dispatcher step failed")
+
+    def _step(self) -> None:
+        due = self.book.next_deadline_s()
+        timeout = 0.2 if due is None else min(0.2, max(0.002, due - time.monotonic()))
+        try:
+            event = self._events.get(timeout=timeout)
+            while True:
+                self._handle(event)
+                event = self._events.get_nowait()
+        except queue.Empty:
+            pass
+        for key, winner in self.book.settle(time.monotonic()):
+            self._settled(key, winner)
 
     def _handle(self, event: tuple) -> None:
         kind = event[0]
         if kind == "request":
             self._bid(event[1], received_wall_ns=event[2])
-        elif kind == "bid" and event[1].reasoner != self.ident:
+        elif kind == "bid" and event[1].reasoner != self.ident and event[1].reasoner in self.members:
+            # Only members' bids: a replayed log's bids name reasoners that are gone.
             self.book.add_bid(event[1], members=self.members, now_s=time.monotonic())
         elif kind == "joined":
             if event[1] not in self.members:
-                self.rt.log.info("pool: reasoner %s joined (%d members)", event[1], len(self.members) + 1)
+                self.log.info("pool: reasoner %s joined (%d members)", event[1], len(self.members) + 1)
             self.members.add(event[1])
         elif kind == "gone" and event[1] != self.ident:
             self.members.discard(event[1])
             self.book.member_gone(event[1])
-            self.rt.log.info("pool: reasoner %s left (%d members)", event[1], len(self.members))
+            self.log.info("pool: reasoner %s left (%d members)", event[1], len(self.members))
 
     def _bid(self, req: GraspRequest, *, received_wall_ns: int) -> None:
         key = attempt_key(req.request_id, req.attempt)
         if key in self._requests or key in self.book.settled:
             return  # the same attempt put twice: settled once
+        if len(self.members) > 1 and time.monotonic() < self._abstain_until_s:
+            # Just joined: the others may have settled this attempt before they knew us. Sitting it out keeps
+            # every member's view of it the same.
+            return
         self._requests[key] = (req, received_wall_ns)
         bid = PoolBid(header=Header.now(), request_id=req.request_id, attempt=req.attempt,
                       request_wall_ns=req.header.wall_ns, camera=req.camera, reasoner=self.ident,
@@ -152,17 +168,17 @@ class PoolMember:
         try:
             self.rt.put(self.rt.keys.pool_bid(req.camera), bid)
         except zenoh.ZError as exc:
-            self.rt.log.error("pool: could not bid on %s: %s", key, exc)
+            self.log.error("pool: could not bid on %s: %s", key, exc)
 
     def _settled(self, key: str, winner: str | None) -> None:
         req, received = self._requests.pop(key, (None, 0))
         if req is None:
             return  # only heard others' bids on it
         if winner is None:
-            self.rt.log.warning("pool: no reasoner serves camera %r: request %s unanswered", req.camera, key)
+            self.log.warning("pool: no reasoner serves camera %r: request %s unanswered", req.camera, key)
             return
         if winner != self.ident:
-            self.rt.log.debug("pool: %s goes to %s", key, winner)
+            self.log.debug("pool: %s goes to %s (bids from %s)", key, winner, sorted(self.members))
             return
         self.won += 1
         with self._lock:
@@ -173,8 +189,8 @@ class PoolMember:
                 header=Header.now(), request_id=req.request_id, attempt=req.attempt, camera=req.camera,
                 reasoner=self.ident))
         except zenoh.ZError as exc:
-            self.rt.log.error("pool: could not claim %s: %s", key, exc)
-        self.rt.log.info("pool: serving %s (%s)", key, "new" if first else "already serving it: same job")
+            self.log.error("pool: could not claim %s: %s", key, exc)
+        self.log.info("pool: serving %s (%s)", key, "new" if first else "already serving it: same job")
         if first:
             self._accept(req, received)
 

@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("reasoner_agent.predict", "run ORACLE-Grasp on image files"),
     "command": ("shared.cell.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
     "demo": ("shared.cell.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
+    "pool": ("shared.cell.pool_status", "the pool of reasoners: which are up, in flight, served"),
     "eval": ("shared.cell.evaluate", "reproduce the paper's tables on the simulated object library"),
 }
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import time
 from contextlib import ExitStack, contextmanager
 
 import pytest
@@ -139,8 +140,12 @@ def test_query_answers_one_latest_grasp_per_camera_across_the_pool(client_settin
         for i in range(4):  # one after the other: both reasoners serve camera a in turn
             put(client_session, KEYS.request("a"), request_msg(f"q{i}", camera="a"))
             grasps.wait_for(lambda k, g, _, i=i: g.request_id == f"q{i}", timeout_s=20)
-        replies = [codec.decode(r.ok.payload.to_bytes(), Grasp)
-                   for r in client_session.get(KEYS.grasp_all(), timeout=5) if r.ok is not None]
+        deadline = time.monotonic() + 5.0
+        while True:  # the reasoner that served q2 drops its answer once q3's grasp has reached it too
+            replies = [codec.decode(r.ok.payload.to_bytes(), Grasp)
+                       for r in client_session.get(KEYS.grasp_all(), timeout=5) if r.ok is not None]
+            if len(replies) == 1 or time.monotonic() > deadline:
+                break
         served = [a.served for a in agents]
     assert [g.request_id for g in replies] == ["q3"]
     assert sum(served) == 4
@@ -167,3 +172,26 @@ def test_the_arm_asks_again_when_the_reasoner_serving_its_pick_goes(client_setti
     assert (first.attempt, again.attempt) == (0, 1) and again.request_id == "p1"
     assert again.deadline_wall_ns == first.deadline_wall_ns and again.not_before_ns == first.not_before_ns
     assert result.status == "succeeded", result.reason
+
+
+def test_pool_status_lists_each_reasoner_with_its_load(client_settings, client_session, zenoh_router):
+    import json
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO, agent_env
+
+    def status(*flags):
+        return subprocess.run([sys.executable, "-m", "shared.cli", "pool", "status", "--mode", "client",
+                               "--connect", zenoh_router.endpoint, *flags], capture_output=True, text=True,
+                              cwd=REPO, env=agent_env(), timeout=60)
+
+    empty = status()
+    with pool_of(client_settings, 2, capacity=3, delay_s=0.0):
+        wait_members(client_session, 2)
+        table, as_json = status(), status("--json")
+    assert empty.returncode == 1 and "no reasoner" in empty.stdout
+    assert table.returncode == 0, table.stderr
+    assert "2 reasoners up; 0 of 6 slots in flight" in table.stdout
+    rows = [json.loads(line) for line in as_json.stdout.splitlines()]
+    assert [(r["reasoner"], r["status"]["capacity"], r["status"]["served"]) for r in rows] == [("r0", 3, 0), ("r1", 3, 0)]
