@@ -30,6 +30,8 @@ from arm_agent.rate import RateTimer
 from shared import codec
 from shared.errors import ConfigError
 from shared.messages import ArmCommand, Grasp
+
+_FORBIDDEN_IN_NAMES = set("/*$?# ")
 from shared.requester import RequestWatch
 from shared.session import AgentRuntime
 
@@ -40,16 +42,29 @@ class ArmConfig:
     arm: str = "panda"
     cell: CellConfig = field(default_factory=CellConfig)
     grasp_timeout_s: float = 60.0
+    camera_prefix: str = ""  # the scene's cameras are PREFIX + name on the bus (several cells on one bus)
     sim_rate_hz: float = 40.0
     arm_rate_hz: float = 60.0
     idle_arm_rate_hz: float = 10.0
 
     def __post_init__(self) -> None:
+        if self.camera_prefix and _FORBIDDEN_IN_NAMES & set(self.camera_prefix):
+            raise ConfigError(f"--camera-prefix {self.camera_prefix!r}: expected a name without '/', '*', '$', "
+                              "'?', '#' or spaces")
         if self.grasp_timeout_s <= 0:
             raise ConfigError(f"--grasp-timeout-s: expected a positive number of seconds, got {self.grasp_timeout_s}")
         if min(self.sim_rate_hz, self.arm_rate_hz, self.idle_arm_rate_hz) <= 0:
             raise ConfigError(f"sim_rate_hz, arm_rate_hz, idle_arm_rate_hz: expected positive rates, got "
                               f"{self.sim_rate_hz}, {self.arm_rate_hz}, {self.idle_arm_rate_hz}")
+
+    def scene_camera(self, camera: str) -> str:
+        """The scene's camera of a camera named in a command (its bus name, or the scene's name itself)."""
+        prefix = self.camera_prefix
+        return camera[len(prefix):] if prefix and camera.startswith(prefix) else camera
+
+    def bus_camera(self, camera: str) -> str:
+        """The bus name (in keys and requests) of a camera named in a command."""
+        return self.camera_prefix + self.scene_camera(camera)
 
 
 def describe_command(cmd: ArmCommand) -> str:
@@ -127,7 +142,12 @@ class ArmAgent:
     def start(self) -> None:
         rt, cfg = self.rt, self.config
         rt.subscribe(self.keys.arm_command(cfg.arm), ArmCommand, self._on_command)
-        rt.subscribe(self.keys.grasp("*"), Grasp, self._on_grasp)
+        if cfg.camera_prefix:  # one cell of several on the bus: only its own cameras' grasps
+            model = self.cell.world.model
+            for name in (model.camera(i).name for i in range(model.ncam)):
+                rt.subscribe(self.keys.grasp(cfg.bus_camera(name)), Grasp, self._on_grasp)
+        else:
+            rt.subscribe(self.keys.grasp("*"), Grasp, self._on_grasp)
         self.watch = RequestWatch(rt)
         rt.declare(rt.session.declare_queryable(self.keys.sim_model(cfg.world), self._on_model_query, complete=False))
         self._put_model()
@@ -216,7 +236,7 @@ class ArmAgent:
     def _dispatch(self, cmd: ArmCommand, halted: "HaltToken") -> str:
         """Run one command; the mode the arm is left in."""
         if cmd.command == "home":
-            if not self.cycle.go_observe(halted, mode="moving", camera=cmd.camera):
+            if not self.cycle.go_observe(halted, mode="moving", camera=self.config.scene_camera(cmd.camera)):
                 return "stopped"
             self.rt.log.info("home: at the %s observe pose", cmd.camera)
         elif cmd.command == "reset":

@@ -36,6 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="seed of the first scene (default: 0); resets take the next")
     g.add_argument("--object", default="", metavar="NAME",
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
+    g.add_argument("--camera-prefix", default="", metavar="PREFIX",
+                   help="the scene's cameras are PREFIX+NAME on the bus, e.g. cell2- (several cells on one bus)")
     g.add_argument("--grasp-timeout-s", type=float, default=60.0, metavar="S",
                    help="how long a pick waits for a grasp before it ends with 'timeout' (default: 60)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
@@ -54,7 +56,8 @@ def config_from_args(args: argparse.Namespace) -> ArmConfig:
         raise ConfigError(f"--object {args.object!r}: expected one of {', '.join(object_names())}")
     cell = CellConfig(seed=args.seed, object_name=args.object, realtime=args.realtime, speed=args.speed,
                       robot_mjcf=args.robot_mjcf)
-    return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s)
+    return ArmConfig(world=args.world, arm=args.arm, cell=cell, grasp_timeout_s=args.grasp_timeout_s,
+                     camera_prefix=args.camera_prefix)
 
 
 def main(argv: list[str] | None = None) -> int:

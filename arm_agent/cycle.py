@@ -71,18 +71,19 @@ class PickCycle:
         agent, cell = self.agent, self.agent.cell
         request_id = cmd.request_id or _new_id()
         started = time.perf_counter()
-        if not self.go_observe(halted, mode="moving", camera=cmd.camera):
+        scene_camera, camera = agent.config.scene_camera(cmd.camera), agent.config.bus_camera(cmd.camera)
+        if not self.go_observe(halted, mode="moving", camera=scene_camera):
             return self.publish_stopped(request_id, "stopped on the way to the observe pose")
         expect = Expectation(request_id=request_id, not_before_ns=cell.sim.time_ns,
                              deadline_wall_ns=time.time_ns() + int(agent.config.grasp_timeout_s * 1e9))
         self._remember(expect)
         agent.publish_state("picking", force=True)
         request = GraspRequest(
-            header=Header.now(stamp_ns=cell.sim.time_ns), request_id=request_id, camera=cmd.camera,
+            header=Header.now(stamp_ns=cell.sim.time_ns), request_id=request_id, camera=camera,
             not_before_ns=expect.not_before_ns, deadline_wall_ns=expect.deadline_wall_ns, options=cmd.options)
         agent.watch.begin(request)
-        agent.rt.put(agent.keys.request(cmd.camera), request)
-        agent.rt.log.info("pick %s: asked %s for a grasp (not before %d ns)", request_id, cmd.camera,
+        agent.rt.put(agent.keys.request(camera), request)
+        agent.rt.log.info("pick %s: asked %s for a grasp (not before %d ns)", request_id, camera,
                           expect.not_before_ns)
         asked = time.perf_counter()
         try:
@@ -96,7 +97,7 @@ class PickCycle:
             return self._publish(request_id, "timeout", f"no grasp for request {request_id} within "
                                  f"{agent.config.grasp_timeout_s:g} s; the arm stays where it is", timings=timings)
         arrived, grasp = got
-        return self._execute(grasp, expect, arrived, halted, camera=cmd.camera, timings=timings, started=started)
+        return self._execute(grasp, expect, arrived, halted, camera=scene_camera, timings=timings, started=started)
 
     def publish_stopped(self, request_id: str, reason: str) -> PickResult:
         self.agent.publish_state("stopped", force=True)

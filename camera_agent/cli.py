@@ -29,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--source", choices=("mujoco", "files"), default="mujoco",
                    help="render the world's SimState stream (default) or read files")
     p.add_argument("path", nargs="?", help="with --source files: a folder of frames or one colour image")
+    p.add_argument("--name", default="", help="the camera's name on the bus, oracle/camera/NAME/rgbd, when it is "
+                   "not the scene camera's (several cells on one bus: cell2-overhead); default: --camera")
     p.add_argument("--camera", default="overhead",
                    help="camera name: the scene's camera and the key oracle/camera/NAME/rgbd (default: overhead)")
     p.add_argument("--rate", type=float, default=10.0, help="frames per second at most (default: 10)")
@@ -84,14 +86,15 @@ def _run(args: argparse.Namespace) -> int:
     # Imported here so that --help and argument errors answer without loading MuJoCo and OpenGL.
     from camera_agent.agent import CameraConfig, run_files
 
-    config = CameraConfig(camera=args.camera, rate_hz=args.rate, encoding=EncodingConfig(
+    name = args.name or args.camera
+    config = CameraConfig(camera=name, rate_hz=args.rate, encoding=EncodingConfig(
         rgb=args.rgb_encoding, depth=args.depth_encoding, jpeg_quality=args.jpeg_quality, png_level=args.png_level))
     settings = settings_from_args(args)
     if args.source == "files":
         from camera_agent.files import load_frames
 
         frames = load_frames(args.path)  # every file checked before the session opens
-        with AgentRuntime(role="camera", ident=args.camera, settings=settings) as rt:
+        with AgentRuntime(role="camera", ident=name, settings=settings) as rt:
             run_files(rt, config, frames, loop=args.loop, wait_subscriber_s=args.wait_subscriber)
         return 0
     from camera_agent.render import RenderConfig
@@ -100,10 +103,10 @@ def _run(args: argparse.Namespace) -> int:
     width, height = parse_size(args.size)
     sim = SimCameraConfig(world=args.world, scene_path=args.scene, fetch_timeout_s=args.fetch_timeout,
                           render=RenderConfig(camera=args.camera, width=width, height=height, shadows=args.shadows))
-    with AgentRuntime(role="camera", ident=args.camera, settings=settings) as rt:
+    with AgentRuntime(role="camera", ident=name, settings=settings) as rt:
         try:
             SimCamera(rt, config, sim).run()
         except CameraError as exc:
-            rt.log.error("camera %s: %s", args.camera, exc)
+            rt.log.error("camera %s: %s", name, exc)
             return 2
     return 0

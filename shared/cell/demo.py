@@ -12,12 +12,14 @@ import json
 import math
 import statistics
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from shared.cell.client import CellClient, StepTimeout
 from shared.cell.launcher import AgentDied, AgentSpec, Cell, interrupt_on_sigterm
+from shared.cell.site import cell_names, run_in_parallel, site_specs
 from shared.errors import OracleGraspError
 from shared.logs import setup_logging
 from shared.messages import METHODS
@@ -52,21 +54,7 @@ class CellOptions:
 
 def cell_specs(opts: CellOptions) -> list[AgentSpec]:
     """The agent processes of a one-machine cell, in start order."""
-    specs = []
-    if opts.record is not None:
-        specs.append(AgentSpec(name="recorder", argv=["record", "-o", str(opts.record)], role="recorder", stop_order=50))
-    specs.append(AgentSpec(name="arm", argv=["arm", "--world", "cell", "--arm", "panda", "--seed", str(opts.seed),
-                                             "--realtime", str(opts.realtime)]
-                       + (["--robot-mjcf", opts.robot_mjcf] if opts.robot_mjcf else []), role="arm", stop_order=2))
-    specs.append(AgentSpec(name="camera", argv=["camera", "--source", "mujoco", "--world", "cell", "--camera", "overhead",
-                                                "--rate", str(opts.camera_rate_hz)], role="camera", stop_order=0))
-    reasoner = ["reasoner", "--oracle", opts.oracle, "--cameras", "overhead", "--method", opts.method]
-    if opts.base_url:
-        reasoner += ["--base-url", opts.base_url]
-    if opts.model:
-        reasoner += ["--model", opts.model]
-    specs.append(AgentSpec(name="reasoner", argv=reasoner, role="reasoner", stop_order=1))
-    return specs
+    return site_specs(opts)
 
 
 def add_cell_arguments(p: argparse.ArgumentParser) -> None:
@@ -98,6 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", type=Path, default=None, help="MCAP file to record the bus to (default OUT/cell.mcap)")
     p.add_argument("--no-record", action="store_true", help="do not record")
     p.add_argument("--pick-timeout", type=float, default=180.0, help="seconds one pick may take")
+    p.add_argument("--cells", type=int, default=1,
+                   help="cells on the bus, each its own arm, world and camera (cellI-overhead), picking at once")
+    p.add_argument("--reasoners", type=int, default=1, help="reasoners in the pool serving every cell")
+    p.add_argument("--capacity", type=int, default=1, help="requests each reasoner serves at once")
     p.add_argument("--method", choices=METHODS, default="paper",
                    help="paper: ORACLE-Grasp as published; refined: with the refinements that use colour and depth")
     add_cell_arguments(p)
@@ -118,13 +110,15 @@ class PickLine:
     grasp_s: float | None
     lift_m: float
     overlay: str
+    cell: str = ""  # with several cells: which one
 
     def text(self, total: int) -> str:
         grasp = (f"grasp ({self.pixel[0]:.0f}, {self.pixel[1]:.0f}) {self.angle_deg:+.0f}°"
                  if self.pixel is not None else "no grasp")
         times = f"reason {_fmt_s(self.grasp_s)} (oracle {_fmt_s(self.oracle_s)}), plan {_fmt_ms(self.plan_s)}"
         verdict = "SUCCESS" if self.success else f"{self.status.upper()}: {self.reason}"
-        return f"pick {self.index}/{total}  {self.object_name:<16} {grasp:<26} {times}  lift {self.lift_m * 100:.1f} cm  {verdict}"
+        where = f"{self.cell}  " if self.cell else ""
+        return f"{where}pick {self.index}/{total}  {self.object_name:<16} {grasp:<26} {times}  lift {self.lift_m * 100:.1f} cm  {verdict}"
 
 
 def _fmt_s(v: float | None) -> str:
@@ -135,13 +129,13 @@ def _fmt_ms(v: float | None) -> str:
     return "–" if v is None else f"{v * 1000:.1f} ms"
 
 
-def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: float) -> PickLine:
+def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: float, *, cell: str = "") -> PickLine:
     scene = client.reset(seed=seed)
     result, grasp = client.pick(timeout_s=timeout_s)
     overlay = ""
     jpeg = client.latest_overlay_jpeg()
     if grasp is not None and jpeg is not None:
-        path = out / "overlays" / f"pick-{index:02d}-{scene.model.object_name}.jpg"
+        path = out / "overlays" / f"{cell + '-' if cell else ''}pick-{index:02d}-{scene.model.object_name}.jpg"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(jpeg)
         overlay = str(path)
@@ -153,6 +147,7 @@ def run_pick(client: CellClient, index: int, seed: int, out: Path, timeout_s: fl
         angle_deg=math.degrees(grasp.angle_rad) if ok else None,
         plan_s=result.timings_s.get("plan"), oracle_s=grasp.timings_s.get("oracle_wait") if grasp else None,
         grasp_s=grasp.timings_s.get("total") if grasp else None, lift_m=result.lift_height_m, overlay=overlay,
+        cell=cell,
     )
 
 
@@ -183,8 +178,8 @@ def default_out(command: str) -> Path:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.picks < 1:
-        parser.error(f"--picks {args.picks}: expected at least 1")
+    if min(args.picks, args.cells, args.reasoners, args.capacity) < 1:
+        parser.error("--picks, --cells, --reasoners, --capacity: expected at least 1 each")
     setup_logging(args.verbose - 1)  # the agents' own logs go to OUT/logs
     out = args.out or default_out("demo")
     record = None if args.no_record else (args.record or out / "cell.mcap")
@@ -197,16 +192,35 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     start = time.monotonic()
     lines: list[PickLine] = []
-    say(f"starting the cell (router, {'recorder, ' if record else ''}arm, camera, reasoner with the {args.oracle} oracle, {args.method} method); logs in {opts.log_dir}")
+    many = "" if args.cells == 1 else f"{args.cells} cells: "
+    pool = "reasoner" if args.reasoners == 1 else f"{args.reasoners} reasoners (capacity {args.capacity} each)"
+    say(f"starting the cell (router, {'recorder, ' if record else ''}{many}arm, camera, {pool} with the {args.oracle} oracle, {args.method} method); logs in {opts.log_dir}")
+    specs = site_specs(opts, cells=args.cells, reasoners=args.reasoners, capacity=args.capacity)
     try:
-        with Cell(specs=cell_specs(opts), log_dir=opts.log_dir) as cell, \
+        with Cell(specs=specs, log_dir=opts.log_dir) as cell, \
                 AgentRuntime(role="demo", settings=cell.settings, handle_signals=False) as rt:
-            client = CellClient(rt, watchdog=cell.check)
-            client.latest_state(timeout_s=60)
-            say(f"cell up in {time.monotonic() - start:.1f} s (router {cell.endpoint}); {args.picks} picks")
-            for i in range(1, args.picks + 1):
-                lines.append(run_pick(client, i, args.seed + i - 1, out, args.pick_timeout))
-                say(lines[-1].text(args.picks))
+            clients = []
+            for i in range(args.cells):
+                names = cell_names(i, args.cells)
+                clients.append(CellClient(rt, arm=names.arm, world=names.world, camera=names.camera,
+                                          watchdog=cell.check))
+            for client in clients:
+                client.latest_state(timeout_s=60)
+            say(f"cell up in {time.monotonic() - start:.1f} s (router {cell.endpoint}); {args.picks} picks"
+                + (f" in each of {args.cells} cells" if args.cells > 1 else ""))
+            lock = threading.Lock()
+
+            def picks(client: CellClient) -> None:
+                label = client.world if args.cells > 1 else ""
+                for i in range(1, args.picks + 1):
+                    line = run_pick(client, i, args.seed + i - 1, out, args.pick_timeout, cell=label)
+                    with lock:
+                        lines.append(line)
+                        say(line.text(args.picks))
+
+            errors = run_in_parallel([lambda c=c: picks(c) for c in clients])
+            if errors:
+                raise errors[0]
     except KeyboardInterrupt:
         say("interrupted: the cell is stopped")
         return 130

@@ -40,6 +40,7 @@ class AgentSpec:
     name: str
     argv: list[str]
     role: str
+    ident: str = "*"  # its id in oracle/alive/{role}/{ident}, when several agents share a role
     stop_order: int = 0  # lower stops first; the recorder stops last
 
 
@@ -137,7 +138,7 @@ class Cell:
         deadline = time.monotonic() + self.start_timeout_s
         with open_session(self.settings, stop=threading.Event()) as s:
             for run in runs:
-                while not _alive(s, keys, run.spec.role):
+                while not _alive(s, keys, run.spec.role, run.spec.ident):
                     self.check()
                     if time.monotonic() > deadline:
                         raise AgentDied(f"{run.spec.name} not up after {self.start_timeout_s:.0f} s; "
@@ -146,8 +147,8 @@ class Cell:
                 log.info("%s is up", run.spec.name)
 
 
-def _alive(session: zenoh.Session, keys: Keys, role: str) -> bool:
-    return any(r.ok is not None for r in session.liveliness().get(keys.alive(role, "*"), timeout=1.0))
+def _alive(session: zenoh.Session, keys: Keys, role: str, ident: str = "*") -> bool:
+    return any(r.ok is not None for r in session.liveliness().get(keys.alive(role, ident), timeout=1.0))
 
 
 def _tail(path: Path, lines: int = 15) -> str:
