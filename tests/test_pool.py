@@ -195,3 +195,38 @@ def test_pool_status_lists_each_reasoner_with_its_load(client_settings, client_s
     assert "2 reasoners up; 0 of 6 slots in flight" in table.stdout
     rows = [json.loads(line) for line in as_json.stdout.splitlines()]
     assert [(r["reasoner"], r["status"]["capacity"], r["status"]["served"]) for r in rows] == [("r0", 3, 0), ("r1", 3, 0)]
+
+
+# --------------------------------------------------------------------------- several cells on one bus
+
+
+def test_each_cell_has_its_own_world_arm_and_camera_and_one_keeps_the_plain_names():
+    from shared.cell.demo import CellOptions
+    from shared.cell.site import cell_names, site_specs
+
+    specs = site_specs(CellOptions(), cells=3, reasoners=2, capacity=4)
+    argv = {s.name: s.argv for s in specs}
+    assert sorted(argv) == ["arm-cell0", "arm-cell1", "arm-cell2", "camera-cell0", "camera-cell1", "camera-cell2",
+                            "reasoner0", "reasoner1"]
+    assert argv["arm-cell1"][:5] == ["arm", "--world", "cell1", "--arm", "panda1"]
+    assert argv["arm-cell1"][argv["arm-cell1"].index("--camera-prefix") + 1] == "cell1-"
+    camera = argv["camera-cell2"]
+    assert camera[camera.index("--world") + 1] == "cell2" and camera[camera.index("--name") + 1] == "cell2-overhead"
+    reasoner = argv["reasoner1"]
+    assert reasoner[reasoner.index("--cameras") + 1] == "cell0-overhead,cell1-overhead,cell2-overhead"
+    assert reasoner[reasoner.index("--capacity") + 1] == "4" and reasoner[-2:] == ["--ident", "reasoner1"]
+    assert {s.ident for s in specs if s.role != "reasoner"} == {"panda0", "panda1", "panda2", "cell0-overhead",
+                                                                "cell1-overhead", "cell2-overhead"}
+    assert cell_names(0, 1).camera == "overhead" and [s.name for s in site_specs(CellOptions())] == \
+        ["arm", "camera", "reasoner"]
+
+
+def test_the_arm_maps_bus_camera_names_to_its_scene_cameras():
+    from arm_agent.agent import ArmConfig
+
+    config = ArmConfig(camera_prefix="cell2-")
+    assert config.scene_camera("cell2-overhead") == config.scene_camera("overhead") == "overhead"
+    assert config.bus_camera("overhead") == config.bus_camera("cell2-overhead") == "cell2-overhead"
+    assert ArmConfig().bus_camera("hand") == "hand"
+    with pytest.raises(ConfigError, match="camera-prefix"):
+        ArmConfig(camera_prefix="a/b")

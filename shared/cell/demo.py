@@ -178,8 +178,9 @@ def default_out(command: str) -> Path:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if min(args.picks, args.cells, args.reasoners, args.capacity) < 1:
-        parser.error("--picks, --cells, --reasoners, --capacity: expected at least 1 each")
+    for flag in ("picks", "cells", "reasoners", "capacity"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag} {getattr(args, flag)}: expected at least 1")
     setup_logging(args.verbose - 1)  # the agents' own logs go to OUT/logs
     out = args.out or default_out("demo")
     record = None if args.no_record else (args.record or out / "cell.mcap")
