@@ -1,7 +1,7 @@
 """The simulated cell: the Franka on a table, one object of the library, cameras.
 
 :class:`World` holds the MuJoCo model and data of the current scene (drawn
-and built by :mod:`arm_agent.scene`, whose names are re-exported here); the
+and built by :mod:`arm_agent.scene`, where the scene's names live); the
 object's qpos follows the robot's 9. Each new scene gets a new ``model_id``,
 so a remote renderer knows to fetch the model again, and world time runs on
 across scenes.
@@ -15,22 +15,21 @@ API: :class:`World` (``model``, ``data``, ``scene``, ``model_id``,
 
 from __future__ import annotations
 
+import re
 import uuid
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from arm_agent import franka
-from arm_agent.objects import LIBRARY, get_object
-from arm_agent.scene import (CAMERAS, OBJECT_BODY, OBJECT_JOINT, TABLE_TOP_Z, Scene, WorldConfig, build_spec,
-                             draw_scene, overhead_view_box, robot_mjcf_path)
-from shared.annotations import pose_matrix
+from arm_agent.objects import get_object, reset_names
+from arm_agent.objects.files import is_object_path
+from arm_agent.scene import OBJECT_BODY, OBJECT_JOINT, Scene, WorldConfig, build_spec, draw_scene
 from shared.errors import ConfigError
 from shared.messages import GraspAnnotation, Header, Pose, SimModel, SimState
+from shared.projection import pose_matrix
 
-__all__ = ["CAMERAS", "OBJECT_BODY", "OBJECT_JOINT", "OBSERVE_Q", "TABLE_TOP_Z", "Scene", "World", "WorldConfig",
-           "annotation_to_world", "build_spec", "draw_scene", "load_world_mjcf", "overhead_view_box",
-           "robot_mjcf_path", "sim_time_ns"]
 
 # The arm folded back over its base, out of the overhead camera's view.
 OBSERVE_Q = np.array([0.0, -1.2, 0.0, -2.9, 0.0, 1.9, 0.785])
@@ -77,7 +76,9 @@ class World:
         t_prev = self.data.time if getattr(self, "data", None) is not None else 0.0
         self.data = mujoco.MjData(self.model)
         self.data.time = t_prev
-        self.model_id = f"{self.scene.object_name.replace(' ', '_')}-{seed}-{uuid.uuid4().hex[:8]}"
+        # A file's path names the object: keep ids short and free of separators.
+        stem = Path(self.scene.object_name).name.split(".")[0] if is_object_path(self.scene.object_name) else self.scene.object_name
+        self.model_id = f"{re.sub(r'[^A-Za-z0-9_-]', '_', stem)}-{seed}-{uuid.uuid4().hex[:8]}"
         self.object_spec = get_object(self.scene.object_name)
         self._object_qpos = int(self.model.joint(OBJECT_JOINT).qposadr[0])
         self.set_arm(OBSERVE_Q if arm_q is None else arm_q, gripper_width_m=franka.GRIPPER_MAX_WIDTH_M)
@@ -126,7 +127,7 @@ class World:
         return SimModel(header=header or Header.now(stamp_ns=self.time_ns), world=world_name,
                         model_id=self.model_id, mjcf=self._spec.to_xml(), assets=assets, cameras=cameras,
                         object_name=self.scene.object_name, object_body=OBJECT_BODY,
-                        annotations=list(self.object_spec.grasps), library=list(LIBRARY))
+                        annotations=list(self.object_spec.grasps), library=reset_names())
 
     def to_sim_state(self, world_name: str, *, seq: int = 0, with_qvel: bool = False) -> SimState:
         """The state a renderer replays: sim time and qpos (and qvel if asked)."""

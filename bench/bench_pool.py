@@ -3,7 +3,7 @@
 Each reasoner is its own process with its own scripted LMM server (a GPU
 stand-in: ``--delay`` s per query, at most ``--server-concurrency`` queries at
 once, like a GPU's batch), and takes ``--capacity`` requests at a time. The
-cells are lightweight requesters in this process (``shared.cell.synthetic``:
+cells are lightweight requesters in this process (``shared.clients.synthetic``:
 a synthetic camera that puts one 320x240 RGB-D frame per pick, and a grasp
 requester that asks again when its reasoner goes), each asking back to back.
 Everything meets through one router on loopback.
@@ -32,8 +32,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from shared.cell.launcher import AgentSpec, Cell  # noqa: E402
-from shared.cell.synthetic import SyntheticCell  # noqa: E402
+from shared.clients.launcher import AgentSpec, ProcessGroup  # noqa: E402
+from shared.clients.synthetic import SyntheticWorkcell  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.messages import Grasp  # noqa: E402
 from shared.pool_messages import GraspClaim  # noqa: E402
@@ -44,7 +44,7 @@ LINEAR_TARGET, P95_TARGET = 0.9, 1.2
 
 def start_server(stack: ExitStack, *, delay_s: float, concurrency: int) -> str:
     """A scripted LMM server process; its base URL."""
-    proc = subprocess.Popen([sys.executable, "-m", "reasoner_agent.oracles.fake_server", "--port", "0",
+    proc = subprocess.Popen([sys.executable, "-m", "reasoner_agent.oracles.fakes.server", "--port", "0",
                              "--delay", str(delay_s), "--concurrency", str(concurrency)],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     stack.callback(lambda: (proc.terminate(), proc.wait(10)))
@@ -68,7 +68,7 @@ def wait_members(rt: AgentRuntime, count: int, timeout_s: float = 60.0) -> None:
         time.sleep(0.2)  # polling process start-up; nothing to wait on
 
 
-def drive(cells: list[SyntheticCell], *, duration_s: float, warmup: int) -> tuple[list[float], float, int]:
+def drive(cells: list[SyntheticWorkcell], *, duration_s: float, warmup: int) -> tuple[list[float], float, int]:
     """Every cell asks back to back, ``warmup`` grasps first, then (all at once) for ``duration_s``. Returns
     (latencies after the warm-up, grasps per minute counted in the window, failed grasps)."""
     stop, lock, warm = threading.Event(), threading.Lock(), threading.Barrier(len(cells) + 1)
@@ -76,7 +76,7 @@ def drive(cells: list[SyntheticCell], *, duration_s: float, warmup: int) -> tupl
     finished: list[float] = []
     failed = [0]
 
-    def run(cell: SyntheticCell) -> None:
+    def run(cell: SyntheticWorkcell) -> None:
         for _ in range(warmup):
             cell.ask(timeout_s=120)
         warm.wait()  # all together: the measured phase opens with a burst
@@ -104,15 +104,15 @@ def drive(cells: list[SyntheticCell], *, duration_s: float, warmup: int) -> tupl
 def run_setting(args, *, reasoners: int, cells: int, duration_s: float, log_dir: Path) -> dict:
     with ExitStack() as stack:
         urls = [start_server(stack, delay_s=args.delay, concurrency=args.server_concurrency) for _ in range(reasoners)]
-        cell = stack.enter_context(Cell(specs=[reasoner_spec(i, u, args.capacity) for i, u in enumerate(urls)],
+        group = stack.enter_context(ProcessGroup(specs=[reasoner_spec(i, u, args.capacity) for i, u in enumerate(urls)],
                                         log_dir=log_dir / f"pool-{reasoners}x{cells}"))
-        rt = stack.enter_context(AgentRuntime(role="bench", settings=cell.settings, handle_signals=False))
+        rt = stack.enter_context(AgentRuntime(role="bench", settings=group.settings, handle_signals=False))
         wait_members(rt, reasoners)
         claims: collections.Counter = collections.Counter()
         rt.subscribe(Keys().pool_claim("*"), GraspClaim, lambda _k, c: claims.update([c.reasoner]))
         grasps: collections.Counter = collections.Counter()
         rt.subscribe(Keys().grasp("*"), Grasp, lambda _k, g: grasps.update([g.request_id]))
-        synthetic = [SyntheticCell(rt, camera=f"cam{i}") for i in range(cells)]
+        synthetic = [SyntheticWorkcell(rt, camera=f"cam{i}") for i in range(cells)]
         latencies, counted, failed = drive(synthetic, duration_s=duration_s, warmup=1)
     # Each cell always has one request out (the next one is put within a millisecond of a grasp): by Little's law
     # the pool's steady rate is cells / mean latency. The count in the window is shown beside it; with grasps of

@@ -1,5 +1,5 @@
 """The command-line flags that choose and configure an oracle, the same for
-``oracle-grasp reasoner`` and ``oracle-grasp predict``.
+``oracle-grasp reasoner``, ``predict`` and ``rereason``.
 
 :func:`add_oracle_arguments` declares them on a parser (and
 :func:`add_schedule_arguments` how a round's picks are sent);
@@ -14,11 +14,10 @@ import argparse
 import json
 
 from reasoner_agent.method.config import SCHEDULES
-from reasoner_agent.oracles import ORACLE_NAMES
 from shared.errors import ConfigError
 from shared.messages import METHODS, REFINEMENTS
+from shared.oracle_names import HTTP_ORACLES, ORACLE_NAMES
 
-HTTP_ORACLES = ("openai", "ollama")
 # Flags named as the HTTP oracles' config fields they set.
 _HTTP_FLAGS = ("base_url", "model", "api_key", "api_key_env")
 KEY_HELP = ("The API key of openai/ollama is --api-key, else the variable named by --api-key-env, else "
@@ -56,11 +55,13 @@ def add_schedule_arguments(group: argparse._ArgumentGroup) -> None:
                        help="GRP requests outstanding at most, concurrent schedule (4)")
 
 
-def add_method_argument(group: argparse._ArgumentGroup, *, without: bool) -> None:
-    """--method paper|refined; with ``without``, --without NAME,... to turn refinements off one by one."""
-    group.add_argument("--method", choices=METHODS, default="paper",
-                       help="paper: ORACLE-Grasp as published (default); refined: with the refinements "
-                            f"({', '.join(REFINEMENTS)}) that use the sensor's colour and depth")
+def add_method_argument(group: argparse._ArgumentGroup, *, without: bool, as_recorded: bool = False) -> None:
+    """--method paper|refined; with ``without``, --without NAME,... to turn refinements off one by one.
+    ``as_recorded``: no default (None), for commands that otherwise keep what a recording says."""
+    default = "the method each recorded grasp names" if as_recorded else "paper"
+    group.add_argument("--method", choices=METHODS, default=None if as_recorded else "paper",
+                       help="paper: ORACLE-Grasp as published; refined: with the refinements "
+                            f"({', '.join(REFINEMENTS)}) that use the sensor's colour and depth (default: {default})")
     if without:
         group.add_argument("--without", metavar="NAME,...", default="",
                            help="refined: leave these refinements out (ablation), any of " + ", ".join(REFINEMENTS))

@@ -19,10 +19,8 @@ from mcap.reader import make_reader
 from shared.recording.export_foxglove import export_foxglove
 from shared.recording.replay import ReplayConfig, Replayer
 from shared.session import open_session
-from tests.conftest import REPO, agent_env
-from tests.test_mcap_tools import protobuf_decoder
-from tests.test_record_replay import record_while
-from tests.test_replay_reasoning import grasps, reasoner, what_was_decided
+from tests.helpers.processes import REPO, agent_env, reasoner
+from tests.helpers.recording import grasps, protobuf_decoder, record_while, what_was_decided
 
 
 def run_demo(out: Path, oracle: str) -> Path:
@@ -66,8 +64,14 @@ def test_a_recorded_cell_exports_what_foxglove_shows(cell_recording, tmp_path):
     messages: dict[str, list] = defaultdict(list)
     with open(out, "rb") as stream:
         for schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):
-            messages[channel.topic].append((schema.name, protobuf_decoder(schema)(message.data)))
+            json_plot = channel.message_encoding == "json"  # the plans, as plot data
+            value = json.loads(message.data) if json_plot else protobuf_decoder(schema)(message.data)
+            messages[channel.topic].append((schema.name, value))
     schemas = {topic: {name for name, _ in items} for topic, items in messages.items()}
+    assert schemas["/oracle/arm/panda/trajectory/plan"] == {"oracle.TrajectoryPlot"}
+    plans = [m for _, m in messages["/oracle/arm/panda/trajectory/plan"]]
+    assert all(len(plan["t_s"]) == len(plan["joint1"]) > 1 for plan in plans)
+    assert sum(m.message.startswith("pick ") for _, m in messages["/log"]) >= 1  # the picks' results
     assert schemas["/oracle/camera/overhead/rgbd/rgb"] == {"foxglove.RawImage"}
     assert schemas["/oracle/grasp/overhead/annotations"] == {"foxglove.ImageAnnotations"}
     assert schemas["/oracle/viz/overhead/grasp"] == {"foxglove.CompressedImage"}  # the reasoner's overlays

@@ -11,7 +11,7 @@ import pytest
 from reasoner_agent.agent import ReasonerAgent, ReasonerConfig
 from reasoner_agent.auction import AuctionBook, attempt_key
 from reasoner_agent.method.config import MethodConfig
-from reasoner_agent.oracles.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from reasoner_agent.pool import PoolConfig
 from shared import codec
 from shared.errors import ConfigError
@@ -201,10 +201,10 @@ def test_pool_status_lists_each_reasoner_with_its_load(client_settings, client_s
 
 
 def test_each_cell_has_its_own_world_arm_and_camera_and_one_keeps_the_plain_names():
-    from shared.cell.demo import CellOptions
-    from shared.cell.site import cell_names, site_specs
+    from shared.clients.demo import WorkcellOptions
+    from shared.clients.site import site_specs, workcell_names
 
-    specs = site_specs(CellOptions(), cells=3, reasoners=2, capacity=4)
+    specs = site_specs(WorkcellOptions(), cells=3, reasoners=2, capacity=4)
     argv = {s.name: s.argv for s in specs}
     assert sorted(argv) == ["arm-cell0", "arm-cell1", "arm-cell2", "camera-cell0", "camera-cell1", "camera-cell2",
                             "reasoner0", "reasoner1"]
@@ -217,7 +217,7 @@ def test_each_cell_has_its_own_world_arm_and_camera_and_one_keeps_the_plain_name
     assert reasoner[reasoner.index("--capacity") + 1] == "4" and reasoner[-2:] == ["--ident", "reasoner1"]
     assert {s.ident for s in specs if s.role != "reasoner"} == {"panda0", "panda1", "panda2", "cell0-overhead",
                                                                 "cell1-overhead", "cell2-overhead"}
-    assert cell_names(0, 1).camera == "overhead" and [s.name for s in site_specs(CellOptions())] == \
+    assert workcell_names(0, 1).camera == "overhead" and [s.name for s in site_specs(WorkcellOptions())] == \
         ["arm", "camera", "reasoner"]
 
 

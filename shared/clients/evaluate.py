@@ -1,0 +1,211 @@
+"""``oracle-grasp eval``: the paper's tables on the simulated object library.
+
+For every object and trial: a seeded scene (a seed of its own, see
+:func:`scene_seed`), then (with ``--ablation``) one grasp request per method
+variant on that same scene — no motion, so they all see the same frame — and
+finally a real pick with the full method, whose
+grasp is the "full" row and whose result is the success rate. Errors are
+measured against the scene's ground-truth grasp annotations, the stand-in
+for the paper's human annotators.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from shared.annotations import SceneHint, project_annotations
+
+from shared.clients import report
+from shared.clients.client import WorkcellClient, StepTimeout
+from shared.clients.demo import add_workcell_arguments, workcell_options, workcell_specs, default_out
+from shared.clients.launcher import AgentDied, ProcessGroup, interrupt_on_sigterm
+from shared.clients.metrics import axis_error_deg, closest
+from shared.clients.progress import Progress
+from shared.errors import OracleGraspError
+from shared.logs import setup_logging
+from shared.projection import pixel_to_camera
+from shared.messages import (METHODS, REFINEMENTS, SCANNED_OBJECT_PREFIX, Grasp, GraspOptions, SimModel, SimState,
+                             replace)
+from shared.session import AgentRuntime
+
+# The paper's ablations (Table 2: w/o GR, w/o OR, w/o BE; Table 1: w/o SCP).
+ABLATIONS: dict[str, GraspOptions] = {
+    "no_gr": GraspOptions(depth_refinement=False),
+    "no_or": GraspOptions(orientation_refinement=False),
+    "no_be": GraspOptions(brief_explanation=False),
+    "no_scp": GraspOptions(scene_context=False),
+}
+K_SWEEP = (3, 4, 5, 6)
+# Scene seed of trial t of the library's object i: --seed + 100·t + i, as bench/bench_oracles.py.
+SEED_STRIDE = 100
+SCANNED_SET = "libero"  # --objects libero: every scanned object the arm reports
+
+
+@dataclass(frozen=True, kw_only=True)
+class Trial:
+    """One grasp of one variant on one scene, scored against the annotations."""
+
+    object_name: str
+    trial: int
+    seed: int
+    variant: str
+    status: str
+    error: str = ""
+    pos_err_mm: float | None = None  # 3D, camera frame, to the closest annotation centre
+    nrmse_x100: float | None = None  # image: pixel distance / bounding-circle diameter ×10²
+    ori_err_deg: float | None = None
+    stopped_early: bool = False
+    queries: int = 0
+    runtime_s: float | None = None
+    success: bool | None = None  # the pick (full variant only)
+    lift_m: float | None = None
+
+
+def score(grasp: Grasp, hint: SceneHint, **ident) -> Trial:
+    if grasp.status != "ok" or not hint.annotations:
+        return Trial(status=grasp.status, error=grasp.error or "no annotations in view", **ident)
+    anns = hint.annotations
+    i_px, d_px = closest(grasp.pixel, [(a.u, a.v) for a in anns])
+    ann_cam = [pixel_to_camera(a.u, a.v, a.depth_m, grasp.frame.intrinsics) for a in anns]
+    pos_mm = closest(grasp.p_camera, ann_cam)[1] * 1000 if grasp.depth_m > 0 else None
+    return Trial(
+        status="ok", pos_err_mm=pos_mm, nrmse_x100=100 * d_px / hint.object_diameter_px if hint.object_diameter_px else None,
+        ori_err_deg=axis_error_deg(grasp.angle_rad, anns[i_px].angle_rad), stopped_early=grasp.stopped_early,
+        queries=grasp.queries, runtime_s=grasp.timings_s.get("total"), **ident,
+    )
+
+
+def scene_seed(*, base: int, trial: int, object_index: int, library_size: int = 0) -> int:
+    """The seed of one object's trial. A scene draws its place and yaw from the
+    seed alone, whatever the object, so objects sharing a seed would all lie at
+    the same pose: every object and trial gets a seed of its own, fixed by the
+    object's place in the library (the same scene whatever --objects lists)."""
+    return base + max(SEED_STRIDE, library_size) * trial + object_index
+
+
+def variants(ablation: bool, k_sweep: bool, *, method: str = "paper") -> dict[str, GraspOptions]:
+    """The grasp requests made on each scene before the pick, by variant name,
+    all in ``method``; with ``refined`` the ablation also leaves out each
+    refinement in turn (``no_<name>``)."""
+    out = dict(ABLATIONS) if ablation else {}
+    if ablation and method == "refined":
+        out.update({f"no_{name}": GraspOptions(refinements=[r for r in REFINEMENTS if r != name])
+                    for name in REFINEMENTS})
+    if k_sweep:
+        out.update({f"K={k}": GraspOptions(iterations=k, early_stop=False) for k in K_SWEEP})
+    return {name: replace(o, method=method) for name, o in out.items()}
+
+
+def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
+              sheet: dict[str, bytes], *, method: str = "paper") -> list[Trial]:
+    scene = client.reset(object_name=obj, seed=seed)
+    ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
+    rows = []
+    for name, options in opts.items():
+        state = client.latest_state()
+        grasp = client.request_grasp(options=options)
+        rows.append(score(grasp, _hint(scene.model, state, grasp), variant=name, **ident))
+        progress.step(f"{obj} #{trial} {name}")
+    state = client.latest_state()
+    result, grasp = client.pick(options=GraspOptions(method=method))
+    hint = _hint(scene.model, state, grasp) if grasp is not None else None
+    if hint is not None:
+        row = score(grasp, hint, variant="full", **ident)
+    else:
+        row = Trial(status=result.status, error=result.reason, variant="full", **ident)
+    rows.append(Trial(**{**asdict(row), "success": result.success, "lift_m": result.lift_height_m}))
+    jpeg = client.latest_overlay_jpeg()
+    if jpeg is not None and hint is not None and trial == 0:
+        sheet[obj] = report.annotate_overlay(jpeg, hint)
+    progress.step(f"{obj} #{trial} pick: {'success' if result.success else result.status}")
+    return rows
+
+
+def _hint(model: SimModel, state: SimState, grasp: Grasp) -> SceneHint:
+    return project_annotations(model, state.qpos, grasp.frame)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="oracle-grasp eval", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--objects", default="all",
+                   help="'all' (the bundled library), 'libero' (the scanned library, with the 'objects' extra), or a "
+                        "comma list of objects and object files (e.g. mug,libero:red_coffee_mug,cup.xml)")
+    p.add_argument("--trials", type=int, default=5, help="trials (seeded scenes) per object")
+    p.add_argument("--method", choices=METHODS, default="paper",
+                   help="paper: ORACLE-Grasp as published; refined: with the refinements that use colour and depth "
+                        "(with --ablation, each left out in turn)")
+    p.add_argument("--ablation", action="store_true", help="also run the paper's ablations on the same scenes")
+    p.add_argument("--k-sweep", action="store_true", help=f"also run K in {list(K_SWEEP)} without early stopping (error/runtime vs K)")
+    add_workcell_arguments(p)
+    p.set_defaults(realtime=0.0)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.trials < 1:
+        parser.error(f"--trials {args.trials}: expected at least 1")
+    setup_logging(args.verbose - 1)
+    out = args.out or default_out("eval")
+    interrupt_on_sigterm()
+    try:
+        opts = workcell_options(args, log_dir=out / "logs")
+    except OracleGraspError as exc:
+        print(f"oracle-grasp eval: error: {exc}", file=sys.stderr)
+        return 2
+    extra = variants(args.ablation, args.k_sweep, method=args.method)
+    rows: list[Trial] = []
+    sheet: dict[str, bytes] = {}
+    start = time.monotonic()
+    try:
+        with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as group, \
+                AgentRuntime(role="eval", settings=group.settings, handle_signals=False) as rt:
+            client = WorkcellClient(rt, watchdog=group.check)
+            client.latest_state(timeout_s=60)
+            library = client.sim_model().library
+            objects = _objects(args.objects, library)
+            progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
+            for i, obj in enumerate(objects):
+                index = library.index(obj) if obj in library else i
+                for t in range(args.trials):
+                    seed = scene_seed(base=args.seed, trial=t, object_index=index, library_size=len(library))
+                    rows += run_scene(client, obj, t, seed, extra, progress, sheet, method=args.method)
+    except KeyboardInterrupt:
+        print("interrupted: the cell is stopped; partial results not written", file=sys.stderr)
+        return 130
+    except (AgentDied, StepTimeout, OracleGraspError) as exc:
+        print(f"oracle-grasp eval: the cell failed: {exc}", file=sys.stderr)
+        return 1
+    results = report.tables(rows, oracle=args.oracle, wall_s=time.monotonic() - start)
+    paths = report.write(out, rows, results, sheet)
+    if args.json:
+        print(json.dumps(results))
+    else:
+        print(paths["markdown"].read_text())
+        print(f"results: {paths['json']}  {paths['markdown']}  figure sheet: {paths.get('sheet', '(none)')}")
+    return 0
+
+
+def _objects(spec: str, library: list[str]) -> list[str]:
+    """The objects ``--objects`` names: ``all`` (the bundled library), ``libero`` (the scanned one, when the arm
+    has it), or a comma list of names and object files (paths, made absolute: the arm agent opens them)."""
+    if spec in ("all", SCANNED_SET):
+        chosen = [n for n in library if n.startswith(SCANNED_OBJECT_PREFIX) == (spec == SCANNED_SET)]
+        if not chosen:
+            hint = "install it with pip install -e '.[objects]'" if spec == SCANNED_SET else "name objects with --objects a,b"
+            raise OracleGraspError(f"the arm reported no objects for --objects {spec}; {hint}")
+        return chosen
+    names = [s.strip() for s in spec.split(",") if s.strip()]
+    names = [str(Path(n).resolve()) if n not in library and Path(n).is_file() else n for n in names]
+    unknown = [n for n in names if library and n not in library and not Path(n).is_file()]
+    if unknown:
+        raise OracleGraspError(f"unknown objects {unknown}; the library has: {', '.join(library)}; "
+                               "or give an object file (.xml, .obj, .stl)")
+    return names
