@@ -179,7 +179,7 @@ def test_pool_status_lists_each_reasoner_with_its_load(client_settings, client_s
     import subprocess
     import sys
 
-    from tests.conftest import REPO, agent_env
+    from tests.helpers.processes import REPO, agent_env
 
     def status(*flags):
         return subprocess.run([sys.executable, "-m", "shared.cli", "pool", "status", "--mode", "client",
