@@ -10,16 +10,16 @@ import argparse
 import socket
 import sys
 
+from shared.cli_parser import CliParser
 from shared.errors import ConfigError, OracleGraspError
 from shared.logs import setup_logging
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from shared.cli import OneLineParser
     from shared.clients.view import DEFAULT_PORT
     from shared.session import add_zenoh_arguments
 
-    p = OneLineParser(
+    p = CliParser(
         prog="oracle-grasp view",
         description="Serve the cell live to Foxglove over its WebSocket protocol: camera images and depth, the "
                     "reasoner's overlay, the grasp as image annotations and as a 3-D pose, joint states, the "
