@@ -101,11 +101,12 @@ def pool_of(settings, count: int, *, capacity: int = 1, delay_s: float = 0.3):
         yield agents
 
 
-def wait_members(session, count: int) -> None:
+def wait_members(session, count: int, *, timeout_s: float = 60.0) -> None:
+    """Until ``count`` reasoners' pool tokens are up (processes start slowly on a loaded machine)."""
     tokens = Inbox(session, KEYS.pool_member("*"), liveliness=True)
-    seen = set()
+    deadline, seen = time.monotonic() + timeout_s, set()
     while len(seen) < count:
-        seen.add(tokens.get(timeout_s=10)[0])
+        seen.add(tokens.get(timeout_s=max(0.01, deadline - time.monotonic()))[0])
     tokens.close()
 
 
