@@ -117,6 +117,7 @@ def test_the_readme_by_hand_runs_from_the_shell(hand_cell):
     assert "home: at the overhead observe pose" in arm_log and "command reset \n" not in arm_log
 
 
+@pytest.mark.slow
 def test_pick_json_names_the_scene_it_reset(hand_cell):
     done = hand_cell.command("pick", "--object", "frying_pan", "--seed", "1", "--json")
     assert done.returncode in (0, 1), done.stderr
@@ -129,6 +130,25 @@ def test_pick_json_names_the_scene_it_reset(hand_cell):
 def test_stop_waits_for_the_arm_to_hold(hand_cell):
     done = hand_cell.command("stop", "--wait")
     assert done.returncode == 0 and re.fullmatch(r"stop cmd-\w+: done\n", done.stdout), done.stderr
+    as_json = hand_cell.command("stop", "--wait", "--json")
+    (line,) = as_json.stdout.splitlines()
+    assert json.loads(line) | {"request_id": ""} == {"command": "stop", "request_id": "", "done": True,
+                                                     "mode": "stopped", "detail": ""}
+
+
+def test_a_pick_result_is_one_line_or_one_json_object(capsys):
+    from shared.clients.command import _Printer
+    from shared.messages import Header, PickResult
+
+    result = PickResult(header=Header(seq=1), arm="panda", request_id="cmd-1", status="failed", object_name="mug",
+                        lift_height_m=0.02, reason="the object slipped", timings_s={"total": 12.5})
+    _Printer(json_lines=False).result(result)
+    _Printer(json_lines=True).result(result)
+    text, as_json = capsys.readouterr().out.splitlines()
+    assert re.fullmatch(r"cmd-1  mug +FAILED +lift 2\.0 cm  12\.5 s  the object slipped", text)
+    record = json.loads(as_json)
+    assert (record["request_id"], record["status"], record["success"], record["object_name"]) == \
+        ("cmd-1", "failed", False, "mug")
 
 
 @pytest.mark.parametrize("args, says", [
