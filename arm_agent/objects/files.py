@@ -9,8 +9,9 @@
 
 Grasp annotations come from ``NAME.grasps.json`` beside the file (or a path
 given): ``{"description": "...", "grasps": [{"label", "center", "axis",
-"width_m"}]}`` with the fields of the library's annotations, lengths in
-metres in the file's own frame. Without one the object can still be picked,
+"width_m", "length_m", "symmetric"}]}`` with the fields of the library's
+annotations (``length_m`` optional, 0 = unknown; ``symmetric`` for a round
+part whose axis means nothing), metres in the frame of the body ``object``. Without one the object can still be picked,
 and eval reports pick success only.
 
 The object frame of the cell (origin on the table under the object, z up) is
@@ -266,6 +267,8 @@ def read_annotations(path: str, *, offset: tuple[float, float, float] = (0.0, 0.
             center = [float(v) for v in item["center"]]
             axis = [float(v) for v in item.get("axis", (1.0, 0.0, 0.0))]
             width = float(item["width_m"])
+            length = float(item.get("length_m", 0.0))  # 0: unknown
+            symmetric = bool(item.get("symmetric", False))
             label = str(item.get("label", f"grasp {i}"))
         except (KeyError, TypeError, ValueError) as exc:
             raise ObjectFileError(f"annotations {path}: grasp {i}: needs center [x, y, z] (m), axis [x, y, z] "
@@ -275,5 +278,8 @@ def read_annotations(path: str, *, offset: tuple[float, float, float] = (0.0, 0.
         if not 0.0 < width <= MAX_GRASP_WIDTH_M:
             raise ObjectFileError(f"annotations {path}: grasp {label!r}: width_m {width} is outside "
                                   f"(0, {MAX_GRASP_WIDTH_M}] (the hand's opening)")
-        out.append(grasp(label, tuple(c + o for c, o in zip(center, offset)), width, tuple(axis)))
+        if length < 0.0:
+            raise ObjectFileError(f"annotations {path}: grasp {label!r}: length_m {length} must be >= 0 (0: unknown)")
+        out.append(grasp(label, tuple(c + o for c, o in zip(center, offset)), width, tuple(axis), length_m=length,
+                         symmetric=symmetric))
     return str(doc.get("description", Path(path).name.split(".")[0].replace("_", " "))), tuple(out)
