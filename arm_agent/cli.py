@@ -40,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="seed of the first scene (default: 0); resets take the next")
     g.add_argument("--object", default="", metavar="NAME",
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
+    g.add_argument("--camera-prefix", default="", metavar="PREFIX",
+                   help="the scene's cameras are PREFIX+NAME on the bus, e.g. cell2- (several cells on one bus)")
     g.add_argument("--scene", choices=SCENES, default="plain",
                    help="plain: the flat laminate table and fixed lights; textured: a wood or cloth table and "
                         "lighting drawn from each scene's seed")
@@ -83,7 +85,7 @@ def config_from_args(args: argparse.Namespace) -> ArmConfig:
     trust = TrustConfig(command_keys=tuple(args.command_key), grasp_keys=tuple(args.grasp_key),
                         allow_unsigned=args.unsigned, command_max_age_s=args.command_max_age_s)
     return ArmConfig(world=args.world, arm=args.arm, workcell=workcell, grasp_timeout_s=args.grasp_timeout_s,
-                     trust=trust)
+                     camera_prefix=args.camera_prefix, trust=trust)
 
 
 def _first_object(args: argparse.Namespace) -> str:
