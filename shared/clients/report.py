@@ -102,10 +102,12 @@ FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 @dataclass(frozen=True, kw_only=True)
 class Tile:
-    """One object's picture on the figure sheet and how its pick went (None: no pick)."""
+    """One object's picture on the figure sheet and how its pick went (None: no pick).
+    ``mark``, when given, is said in place of how the pick went (re-reasoning: how far the grasp moved)."""
 
     jpeg: bytes
     success: bool | None = None
+    mark: str = ""
 
 
 def annotate_overlay(jpeg: bytes, hint: SceneHint) -> bytes:
@@ -147,7 +149,7 @@ def _tile(name: str, tile: Tile, width: int) -> np.ndarray:
     label = np.full((LABEL_H, width, 3), LABEL_BGR, np.uint8)
     baseline = LABEL_H - 11
     cv2.putText(label, name, (10, baseline), FONT, 0.65, (255, 255, 255), 1, cv2.LINE_AA)  # drawn once
-    text = MARK_TEXT[tile.success]
+    text = tile.mark or MARK_TEXT[tile.success]
     (tw, _), _ = cv2.getTextSize(text, FONT, 0.55, 1)
     cv2.circle(label, (width - tw - 28, LABEL_H // 2), 8, MARK_BGR[tile.success], -1, cv2.LINE_AA)
     cv2.putText(label, text, (width - tw - 12, baseline), FONT, 0.55, MARK_BGR[tile.success], 1, cv2.LINE_AA)

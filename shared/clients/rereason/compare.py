@@ -111,9 +111,10 @@ def compare(job: Job, new: Grasp | None, scene: WorldSnapshot | None, *, recordi
         if rec.p_camera is not None and now.p_camera is not None:
             moved["moved_mm"] = 1000.0 * float(np.linalg.norm(np.subtract(rec.p_camera, now.p_camera)))
         moved["turned_deg"] = axis_error_deg(math.radians(rec.angle_deg), math.radians(now.angle_deg))
-    frame = (job.grasp or new).frame if (job.grasp or new) is not None else None
+    # The frame re-reasoned on; the recorded grasp's when there is no new one (size 0: no frame).
+    frames = [g.frame for g in (new, job.grasp) if g is not None and g.frame.width]
     return Row(recording=recording, request_id=job.request_id, camera=job.camera,
-               frame_seq=frame.header.seq if frame is not None and frame.width else None,
+               frame_seq=frames[0].header.seq if frames else None,
                object_name=scene.model.object_name if scene is not None else "", recorded=rec, new=now,
                note=note, **moved)
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import cv2
 
-from shared.clients.report import figure_sheet
+from shared.clients.report import Tile, figure_sheet
 from shared.clients.rereason.compare import Row, Side
 
 
@@ -93,9 +93,10 @@ def sheet(pairs: list[tuple[Row, bytes, bytes]]) -> Any:
     """recorded | new, one row of two tiles per request, the most moved first."""
     tiles = {}
     for row, recorded, new in pairs:
-        moved = f"moved {_n(row.moved_mm)} mm" if row.moved_mm is not None else (row.status_change or "")
-        tiles[f"{row.request_id} recorded"] = recorded
-        tiles[f"{row.request_id} new  {moved}"] = new
+        moved = (f"moved {_n(row.moved_mm)} mm" if row.moved_mm is not None
+                 else row.status_change or f"moved {_n(row.moved_px)} px")
+        tiles[f"{row.request_id} recorded"] = Tile(jpeg=recorded, success=row.recorded.ok, mark=row.recorded.status)
+        tiles[f"{row.request_id} new"] = Tile(jpeg=new, success=row.new.ok, mark=moved)
     return figure_sheet(tiles, columns=2, tile_w=400)
 
 
