@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="seed of the first scene (default: 0); resets take the next")
     g.add_argument("--object", default="", metavar="NAME",
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
+    g.add_argument("--camera-prefix", default="", metavar="PREFIX",
+                   help="the scene's cameras are PREFIX+NAME on the bus, e.g. cell2- (several cells on one bus)")
     g.add_argument("--scene", choices=SCENES, default="plain",
                    help="plain: the flat laminate table and fixed lights; textured: a wood or cloth table and "
                         "lighting drawn from each scene's seed")
@@ -69,7 +71,8 @@ def config_from_args(args: argparse.Namespace) -> ArmConfig:
     object_name = _first_object(args)
     workcell = WorkcellConfig(seed=args.seed, object_name=object_name, realtime=args.realtime, speed=args.speed,
                               robot_mjcf=args.robot_mjcf, room=args.scene)
-    return ArmConfig(world=args.world, arm=args.arm, workcell=workcell, grasp_timeout_s=args.grasp_timeout_s)
+    return ArmConfig(world=args.world, arm=args.arm, workcell=workcell, grasp_timeout_s=args.grasp_timeout_s,
+                     camera_prefix=args.camera_prefix)
 
 
 def _first_object(args: argparse.Namespace) -> str:
