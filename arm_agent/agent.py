@@ -1,13 +1,15 @@
-"""The arm agent: owns the simulated cell and talks to the bus.
+"""The arm agent: owns the simulated workcell and talks to the bus.
 
 Threads: Zenoh callbacks only decode and enqueue (commands, grasps) or reply
-from a cached payload (the model query); one sim thread steps MuJoCo, runs
-the commands one at a time and publishes SimState (``sim_rate_hz``) always and
-ArmState (``arm_rate_hz`` while moving, ``idle_arm_rate_hz`` otherwise), each
-on a fixed wall-clock schedule with catch-up (:class:`arm_agent.rate.RateTimer`),
-so a late tick or a short stall under load does not lower the rate. A
-``stop`` command halts motion at once from the callback thread through
-:class:`Halt`; commands received before a stop are dropped, those after it run.
+from a cached payload (the model query); one sim thread steps MuJoCo and runs
+the commands one at a time through the :class:`~arm_agent.cycle.PickCycle`,
+which publishes through the :class:`~arm_agent.outbox.ArmOutbox` (SimState at
+``sim_rate_hz`` always, ArmState at ``arm_rate_hz`` while moving and
+``idle_arm_rate_hz`` otherwise). A ``stop`` command halts motion at once from
+the callback thread through :class:`Halt`; commands received before a stop
+are dropped, those after it run. Every command ends with an ArmState naming
+it (``last_command_id``), so an operator waiting on a home or a reset knows
+when it is done.
 
 Keys (see ``shared.keys``): in ``arm/{arm}/command``, ``grasp/{camera}``, ``pool/claim/*`` and the
 tokens ``pool/member/*`` (to ask again when the serving reasoner goes);
@@ -25,17 +27,19 @@ from dataclasses import dataclass, field
 import zenoh
 
 from arm_agent.cycle import PickCycle
-from arm_agent.rate import RateTimer
+from arm_agent.outbox import ArmOutbox
 from arm_agent.workcell import Workcell, WorkcellConfig
-from shared import codec
 from shared.errors import ConfigError
-from shared.messages import ArmCommand, Grasp
+from shared.messages import ArmCommand, ArmMode, CommandKind, Grasp
 from shared.requester import RequestWatch
 from shared.session import AgentRuntime
 
 
 @dataclass(frozen=True, kw_only=True)
 class ArmConfig:
+    """The arm agent: its world and arm names (the keys), the workcell, how long
+    a pick waits for a grasp, and the rates of its state streams."""
+
     world: str = "cell"
     arm: str = "panda"
     workcell: WorkcellConfig = field(default_factory=WorkcellConfig)
@@ -55,14 +59,17 @@ class ArmConfig:
 def describe_command(cmd: ArmCommand) -> str:
     """One log phrase for a command: its name, what it names, its id."""
     parts = []
-    if cmd.command in ("reset", "auto"):
+    if cmd.command in (CommandKind.RESET, CommandKind.AUTO):
         parts.append(f"object {cmd.object_name or '(drawn)'}")
         parts.append(f"seed {cmd.seed if cmd.seed >= 0 else '(next)'}")
-    if cmd.command == "auto":
+    if cmd.command == CommandKind.AUTO:
         parts.append(f"count {cmd.count}")
     if cmd.request_id:
         parts.append(f"id {cmd.request_id}")
     return f"{cmd.command} ({', '.join(parts)})" if parts else cmd.command
+
+
+_PICKS = (CommandKind.PICK, CommandKind.AUTO)  # the commands a PickResult answers
 
 
 class Halt:
@@ -104,7 +111,8 @@ class HaltToken:
 
 
 class ArmAgent:
-    """Run with ``agent.run()`` (blocks until ``rt.stop``) or ``start()``/``close()``."""
+    """Run with ``agent.run()`` (blocks until ``rt.stop``), or ``start()`` and
+    ``close()``, or as a context manager (``with ArmAgent(rt) as agent:``)."""
 
     def __init__(self, rt: AgentRuntime, config: ArmConfig | None = None, *, workcell: Workcell | None = None) -> None:
         self.rt = rt
@@ -114,13 +122,13 @@ class ArmAgent:
         self.halt = Halt(rt.stop)
         self.commands: queue.Queue[tuple[ArmCommand, int]] = queue.Queue()
         self.grasps: queue.Queue[tuple[int, Grasp]] = queue.Queue()
-        self._model_reply = self._encode_model()
+        cfg = self.config
+        self.outbox = ArmOutbox(rt, workcell=self.workcell, world=cfg.world, arm=cfg.arm,
+                                sim_rate_hz=cfg.sim_rate_hz, arm_rate_hz=cfg.arm_rate_hz,
+                                idle_arm_rate_hz=cfg.idle_arm_rate_hz)
+        self.cycle = PickCycle(workcell=self.workcell, outbox=self.outbox, grasps=self.grasps,
+                               grasp_timeout_s=cfg.grasp_timeout_s, log=rt.log)
         self._thread: threading.Thread | None = None
-        self._seq = {"sim": 0, "arm": 0}
-        self._timers = {"sim": RateTimer(self.config.sim_rate_hz), "arm": RateTimer(self.config.idle_arm_rate_hz)}
-        self.watch: RequestWatch | None = None  # declared by start()
-        self.cycle = PickCycle(self)
-        self.last_command_id = ""
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -128,9 +136,9 @@ class ArmAgent:
         rt, cfg = self.rt, self.config
         rt.subscribe(self.keys.arm_command(cfg.arm), ArmCommand, self._on_command)
         rt.subscribe(self.keys.grasp("*"), Grasp, self._on_grasp)
-        self.watch = RequestWatch(rt)
+        self.cycle.watch = RequestWatch(rt)
         rt.declare(rt.session.declare_queryable(self.keys.sim_model(cfg.world), self._on_model_query, complete=False))
-        self._put_model()
+        self.outbox.model()
         self._thread = threading.Thread(target=self._loop, name="arm-sim", daemon=True)
         self._thread.start()
         rt.log.info("arm %s ready in world %s: object %s, model %s", cfg.arm, cfg.world,
@@ -144,41 +152,43 @@ class ArmAgent:
             self.close()
 
     def close(self) -> None:
+        """Stop the sim thread (sets ``rt.stop``); idempotent."""
         self.rt.stop.set()
         if self._thread is not None:
             self._thread.join(timeout=10.0)
             self._thread = None
 
+    def __enter__(self) -> "ArmAgent":
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     # ---------------------------------------------------------------- Zenoh callbacks (quick)
 
     def _on_command(self, _key: str, cmd: ArmCommand) -> None:
-        if cmd.command == "stop":
+        if cmd.command == CommandKind.STOP:
             self.halt.trigger()
         self.commands.put((cmd, self.halt.stamp()))
 
     def _on_grasp(self, _key: str, grasp: Grasp) -> None:
         self.grasps.put((time.time_ns(), grasp))
 
-    def _put_model(self) -> None:
-        """Also put each new model (before the states that name it): queries
-        are not recorded, samples are, so a recording holds every scene's
-        model and a replay can answer for it (``replay --serve``)."""
-        self.rt.put_bytes(self.keys.sim_model(self.config.world), *self._model_reply)
-
     def _on_model_query(self, query: zenoh.Query) -> None:
-        payload, encoding = self._model_reply
+        payload, encoding = self.outbox.model_reply
         query.reply(self.keys.sim_model(self.config.world), payload, encoding=encoding)
 
     # ---------------------------------------------------------------- sim thread
 
     def _loop(self) -> None:
         try:
-            self.publish_state("idle", force=True)
+            self.outbox.state(ArmMode.IDLE, force=True)
             while not self.rt.stop.is_set():
                 try:
                     cmd, stamp = self.commands.get_nowait()
                 except queue.Empty:
-                    self.idle_tick("idle")
+                    self.cycle.idle_tick(ArmMode.IDLE)
                     self.cycle.drain_stray_grasps()
                     continue
                 self._run_command(cmd, stamp)
@@ -189,78 +199,44 @@ class ArmAgent:
     def _run_command(self, cmd: ArmCommand, stamp: int) -> None:
         halted = self.halt.token(stamp)
         log = self.rt.log
-        if cmd.command == "stop":
+        if cmd.command == CommandKind.STOP:
             self.workcell.sim.hold_here()
             log.info("stop: holding at the current pose")
-            self._finish(cmd, "stopped")
+            self._finish(cmd, ArmMode.STOPPED)
             return
         if halted.is_set():
             log.info("%s dropped: a stop came after it", describe_command(cmd))
-            if cmd.command in ("pick", "auto"):
+            if cmd.command in _PICKS:
                 self.cycle.publish_stopped(cmd.request_id, "a stop came before the pick started")
-            self._finish(cmd, "stopped")
+            self._finish(cmd, ArmMode.STOPPED)
             return
         log.info("command %s", describe_command(cmd))
         try:
             mode = self._dispatch(cmd, halted)
-        except (ConfigError, KeyError) as exc:
+        except ConfigError as exc:
             # A bad command (an unknown object, a scene that cannot be placed) is
-            # reported and the cell stays as it was; the agent goes on.
-            reason = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-            log.error("command %s failed: %s", cmd.command, reason)
-            if cmd.command in ("pick", "auto"):
-                self.cycle.publish_error(cmd.request_id, reason)
-            mode = "error"
+            # reported and the workcell stays as it was; the agent goes on.
+            log.error("command %s failed: %s", cmd.command, exc)
+            if cmd.command in _PICKS:
+                self.cycle.publish_error(cmd.request_id, str(exc))
+            mode = ArmMode.ERROR
         self._finish(cmd, mode)
 
-    def _dispatch(self, cmd: ArmCommand, halted: "HaltToken") -> str:
+    def _dispatch(self, cmd: ArmCommand, halted: "HaltToken") -> ArmMode:
         """Run one command; the mode the arm is left in."""
-        if cmd.command == "home":
-            if not self.cycle.go_observe(halted, mode="moving", camera=cmd.camera):
-                return "stopped"
+        if cmd.command == CommandKind.HOME:
+            if not self.cycle.go_observe(halted, mode=ArmMode.MOVING, camera=cmd.camera):
+                return ArmMode.STOPPED
             self.rt.log.info("home: at the %s observe pose", cmd.camera)
-        elif cmd.command == "reset":
-            self.reset(seed=cmd.seed, object_name=cmd.object_name)
-        elif cmd.command == "pick":
+        elif cmd.command == CommandKind.RESET:
+            self.cycle.reset(seed=cmd.seed, object_name=cmd.object_name)
+        elif cmd.command == CommandKind.PICK:
             self.cycle.pick(cmd, halted)
-        elif cmd.command == "auto":
+        elif cmd.command == CommandKind.AUTO:
             self.cycle.auto(cmd, halted)
-        return "stopped" if halted.is_set() else "idle"
+        return ArmMode.STOPPED if halted.is_set() else ArmMode.IDLE
 
-    def _finish(self, cmd: ArmCommand, mode: str) -> None:
+    def _finish(self, cmd: ArmCommand, mode: ArmMode) -> None:
         """Say the command is done: an ArmState naming it, at once."""
-        self.last_command_id = cmd.request_id
-        self.publish_state(mode, force=True)
-
-    def reset(self, *, seed: int, object_name: str) -> None:
-        self.workcell.reset(seed=None if seed < 0 else seed, object_name=object_name)
-        self._model_reply = self._encode_model()
-        self._put_model()
-        self.rt.log.info("new scene: %s (seed %d, model %s)", self.workcell.object_name, self.workcell.seed, self.workcell.model_id)
-        self.publish_state("idle", force=True)
-
-    def idle_tick(self, mode: str) -> None:
-        """Hold still for one control tick at real time, publishing what is due."""
-        self.workcell.idle_step()
-        self.publish_state(mode)
-
-    def publish_state(self, mode: str, *, force: bool = False) -> None:
-        """Put SimState and ArmState when their schedules are due (both at once when ``force``)."""
-        now = time.perf_counter()
-        cfg = self.config
-        timers = self._timers
-        timers["arm"].rate_hz = cfg.arm_rate_hz if mode in ("moving", "picking") else cfg.idle_arm_rate_hz
-        if timers["sim"].due(now) or force:
-            self._seq["sim"] += 1
-            self.rt.put(self.keys.sim_state(cfg.world), self.workcell.sim_state(cfg.world, seq=self._seq["sim"]), drop=True)
-        if timers["arm"].due(now) or force:
-            self._seq["arm"] += 1
-            self.rt.put(self.keys.arm_state(cfg.arm), self.workcell.arm_state(cfg.arm, mode=mode, seq=self._seq["arm"],
-                                                                         last_command_id=self.last_command_id),
-                        drop=True)
-
-    def _encode_model(self) -> tuple[bytes, str]:
-        """The current scene's SimModel, encoded once per scene: queries and puts reuse it."""
-        model = self.workcell.sim_model(self.config.world)
-        return codec.encode(model), codec.zenoh_encoding(model)
-
+        self.outbox.last_command_id = cmd.request_id
+        self.outbox.state(mode, force=True)

@@ -15,8 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.messages import FrameRef, Grasp
-from shared.projection import camera_to_world as shared_camera_to_world
-from shared.projection import pixel_to_camera as shared_pixel_to_camera
+from shared.projection import camera_to_world, pixel_to_camera
 
 # p_world and p_camera of one grasp may disagree by rounding and by depth
 # refinement done on a neighbouring pixel; more than this means the reasoner
@@ -37,14 +36,8 @@ class DeprojectionError(ValueError):
     """The grasp's depth or points are invalid or inconsistent with its frame."""
 
 
-def camera_to_world(frame: FrameRef, p_camera_cv: np.ndarray) -> np.ndarray:
-    """An OpenCV camera point (m) to the world."""
-    return shared_camera_to_world(p_camera_cv, frame.T_world_camera)
-
-
-def pixel_to_camera(frame: FrameRef, u: float, v: float, depth_m: float) -> np.ndarray:
-    """Pixel (u, v) at z-depth ``depth_m`` to an OpenCV camera point."""
-    return shared_pixel_to_camera(u, v, depth_m, frame.intrinsics)
+def _pixel_to_world(frame: FrameRef, u: float, v: float, depth_m: float) -> np.ndarray:
+    return camera_to_world(pixel_to_camera(u, v, depth_m, frame.intrinsics), frame.T_world_camera)
 
 
 def deproject(grasp: Grasp) -> GraspPoint:
@@ -59,9 +52,9 @@ def deproject(grasp: Grasp) -> GraspPoint:
         raise DeprojectionError(f"invalid depth {grasp.depth_m!r} m: expected a positive refined depth")
     frame = grasp.frame
     pixel = grasp.refined_pixel if any(grasp.refined_pixel) else grasp.pixel
-    from_pixel = camera_to_world(frame, pixel_to_camera(frame, *pixel, depth))
+    from_pixel = _pixel_to_world(frame, *pixel, depth)
     p_cam = np.asarray(grasp.p_camera, dtype=float)
-    from_camera = camera_to_world(frame, p_cam) if np.any(p_cam) else None
+    from_camera = camera_to_world(p_cam, frame.T_world_camera) if np.any(p_cam) else None
     p_world = np.asarray(grasp.p_world, dtype=float)
     if not (np.all(np.isfinite(p_world)) and np.all(np.isfinite(p_cam))):
         raise DeprojectionError("non-finite grasp point")
@@ -88,7 +81,7 @@ def _axis_yaw(frame: FrameRef, pixel: tuple[float, float], depth: float, angle: 
     # at the grasp depth: right for tilted cameras and off-centre pixels alike.
     u, v = pixel
     du, dv = np.cos(angle) * _AXIS_PROBE_PX, np.sin(angle) * _AXIS_PROBE_PX
-    a = camera_to_world(frame, pixel_to_camera(frame, u - du, v - dv, depth))
-    b = camera_to_world(frame, pixel_to_camera(frame, u + du, v + dv, depth))
+    a = _pixel_to_world(frame, u - du, v - dv, depth)
+    b = _pixel_to_world(frame, u + du, v + dv, depth)
     d = b - a
     return float(np.arctan2(d[1], d[0]))

@@ -15,35 +15,24 @@ import mujoco
 import numpy as np
 
 from arm_agent.world import sim_time_ns
-from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
-from shared.projection import wrap_half_turn
+from shared.messages import FrameRef, Grasp, Header, Pose
+from shared.projection import Camera, intrinsics_from_fovy, wrap_half_turn
 
 _AXIS_PROBE_M = 0.02
 
 
 def camera_frame(model: mujoco.MjModel, data: mujoco.MjData, camera: str, *, stamp_ns: int) -> FrameRef:
-    """The FrameRef of ``camera`` now: intrinsics from fovy and resolution, pose from the sim."""
+    """The FrameRef of ``camera`` now: intrinsics from fovy and resolution (as the renderer's), pose from the sim."""
     cam = model.camera(camera)
     width, height = (int(v) for v in model.cam_resolution[cam.id])
-    fy = (height / 2) / math.tan(math.radians(float(model.cam_fovy[cam.id])) / 2)
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, data.cam_xmat[cam.id])
     return FrameRef(
         camera=camera, header=Header.now(stamp_ns=stamp_ns),
-        intrinsics=Intrinsics(fx=fy, fy=fy, cx=width / 2, cy=height / 2),
+        intrinsics=intrinsics_from_fovy(float(model.cam_fovy[cam.id]), width=width, height=height),
         T_world_camera=Pose(p=tuple(float(v) for v in data.cam_xpos[cam.id]), q_wxyz=tuple(float(v) for v in quat)),
         width=width, height=height,
     )
-
-
-def project(model: mujoco.MjModel, data: mujoco.MjData, frame: FrameRef, p_world: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """(u, v, p_camera OpenCV) of a world point in ``frame``'s camera."""
-    cam = model.camera(frame.camera).id
-    R = data.cam_xmat[cam].reshape(3, 3)
-    p_mj = R.T @ (np.asarray(p_world, dtype=float) - data.cam_xpos[cam])
-    p_cv = np.array([p_mj[0], -p_mj[1], -p_mj[2]])
-    k = frame.intrinsics
-    return k.fx * p_cv[0] / p_cv[2] + k.cx, k.fy * p_cv[1] / p_cv[2] + k.cy, p_cv
 
 
 def surface_hit(model: mujoco.MjModel, data: mujoco.MjData, camera: str, p_world: np.ndarray) -> np.ndarray:
@@ -67,10 +56,12 @@ def annotated_grasp(model: mujoco.MjModel, data: mujoco.MjData, *, center_world:
     frame = camera_frame(model, data, camera, stamp_ns=stamp)
     center = np.asarray(center_world, dtype=float) + (0.0 if offset_world is None else np.asarray(offset_world))
     hit = surface_hit(model, data, camera, center)
-    u, v, p_cam = project(model, data, frame, hit)
+    camera_model = Camera(frame)
+    p_cam = camera_model.to_camera(hit)
+    u, v = (float(c) for c in camera_model.project(p_cam))
     axis = np.asarray(axis_world, dtype=float)
-    ua, va, _ = project(model, data, frame, center + _AXIS_PROBE_M * axis)
-    ub, vb, _ = project(model, data, frame, center - _AXIS_PROBE_M * axis)
+    ua, va = camera_model.project(camera_model.to_camera(center + _AXIS_PROBE_M * axis))
+    ub, vb = camera_model.project(camera_model.to_camera(center - _AXIS_PROBE_M * axis))
     angle = wrap_half_turn(math.atan2(va - vb, ua - ub))  # the axis has no direction: [−π/2, π/2)
     return Grasp(
         header=Header.now(stamp_ns=stamp), request_id=request_id, frame=frame, pixel=(u, v), refined_pixel=(u, v),

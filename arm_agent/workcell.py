@@ -28,7 +28,7 @@ from arm_agent.scene import OBJECT_BODY, TABLE_TOP_Z, WorldConfig
 from arm_agent.sim import Simulation
 from arm_agent.world import OBSERVE_Q, World
 from shared.errors import ConfigError
-from shared.messages import ArmState, Header, Pose, SimModel, SimState
+from shared.messages import ArmMode, ArmState, Header, Pose, SimModel, SimState
 
 HAND_VIEW_HEIGHT_M = 0.6  # TCP height of the hand camera's observe pose
 _AT_POSE_TOL_RAD = 0.01
@@ -142,7 +142,7 @@ class Workcell:
     def sim_model(self, world_name: str) -> SimModel:
         return self.world.to_sim_model(world_name)
 
-    def arm_state(self, arm: str, *, mode: str, seq: int = 0, last_command_id: str = "") -> ArmState:
+    def arm_state(self, arm: str, *, mode: ArmMode, seq: int = 0, last_command_id: str = "") -> ArmState:
         p, quat = self.sim.tcp_pose()
         return ArmState(
             header=Header.now(seq=seq, stamp_ns=self.sim.time_ns), arm=arm,

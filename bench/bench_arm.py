@@ -16,7 +16,6 @@ both streams are printed side by side with their targets.
 from __future__ import annotations
 
 import argparse
-import socket
 import sys
 import threading
 import time
@@ -27,12 +26,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from arm_agent.agent import ArmAgent, ArmConfig  # noqa: E402
+from arm_agent.agent import ArmConfig  # noqa: E402
 from arm_agent.limits import FRANKA_HOME_Q  # noqa: E402
 from arm_agent.objects import object_names  # noqa: E402
+from arm_agent.outbox import ArmOutbox  # noqa: E402
 from arm_agent.safety import Expectation, vet  # noqa: E402
 from arm_agent.truth import annotated_grasp  # noqa: E402
 from arm_agent.workcell import Workcell, WorkcellConfig  # noqa: E402
+from shared.clients.launcher import free_port  # noqa: E402
+from shared.messages import ArmMode  # noqa: E402
 from shared.session import AgentRuntime, ZenohSettings, open_session  # noqa: E402
 
 PLAN_TARGET_MS = 20.0
@@ -126,11 +128,13 @@ def bench_realtime(picks: int, rounds: int) -> dict[str, Run]:
         counter = StreamCounter(sink)
         settings = ZenohSettings(mode="peer", connect=(endpoint,))
         with AgentRuntime(role="arm", ident="bench", settings=settings, handle_signals=False) as rt:
-            agent = ArmAgent(rt, ArmConfig(workcell=WorkcellConfig(realtime=0)))
+            config = ArmConfig(workcell=WorkcellConfig(realtime=0))
 
             def factory(workcell: Workcell):
-                agent.workcell = workcell
-                return lambda _segment: agent.publish_state("picking")
+                outbox = ArmOutbox(rt, workcell=workcell, world=config.world, arm=config.arm,
+                                   sim_rate_hz=config.sim_rate_hz, arm_rate_hz=config.arm_rate_hz,
+                                   idle_arm_rate_hz=config.idle_arm_rate_hz)
+                return lambda _segment: outbox.state(ArmMode.PICKING)
 
             for _ in range(rounds):
                 bare.append(run_picks(picks, lambda _workcell: None))
@@ -144,12 +148,6 @@ def bench_realtime(picks: int, rounds: int) -> dict[str, Run]:
 
 def _fastest(runs: list[Run]) -> Run:
     return max(runs, key=lambda r: r.sim_s / r.wall_s)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def bench_paced(on_tick_factory) -> Run:

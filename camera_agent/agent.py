@@ -19,6 +19,7 @@ from camera_agent.files import FileFrame
 from shared import codec
 from shared.keys import Keys
 from shared.messages import Header, Image, Intrinsics, Pose, RgbdFrame
+from shared.pacing import RatePacer
 from shared.session import AgentRuntime
 
 MAX_RATE_HZ = 1000.0
@@ -109,23 +110,10 @@ class FramePublisher:
             self._window_start, self._window_frames, self._window_bytes = time.monotonic(), 0, 0
 
 
-class Ticker:
-    """Paces a loop at ``rate_hz`` on average: a late iteration is made up by
-    the next ones, but never more than one period of debt (no bursts)."""
-
-    def __init__(self, rate_hz: float) -> None:
-        self.period_s = 1.0 / rate_hz
-        self._next = time.monotonic()
-
-    def remaining_s(self) -> float:
-        return max(0.0, self._next - time.monotonic())
-
-    def tick(self) -> None:
-        """Mark an iteration done; the next is due one period after this one was."""
-        self._next += self.period_s
-        now = time.monotonic()
-        if self._next < now - self.period_s:
-            self._next = now
+def frame_pacer(rate_hz: float) -> RatePacer:
+    """The pace of a frame loop: ``rate_hz`` on average, a late frame made up
+    by the next ones, but never more than one period of debt (no bursts)."""
+    return RatePacer(rate_hz, max_lag_s=1.0 / rate_hz)
 
 
 def run_files(rt: AgentRuntime, config: CameraConfig, frames: list[FileFrame], *, loop: bool,
@@ -140,16 +128,16 @@ def run_files(rt: AgentRuntime, config: CameraConfig, frames: list[FileFrame], *
     if not loop and not publisher.wait_for_subscriber(rt.stop, timeout_s=wait_subscriber_s):
         rt.log.warning("files: no subscriber on %s after %.0f s; sending anyway", publisher.key, wait_subscriber_s)
     views = [_encode_file_frame(f, config.encoding) for f in frames]
-    ticker = Ticker(config.rate_hz)
+    pacer = frame_pacer(config.rate_hz)
     sent = 0
     rt.log.info("files: %d frame(s) to %s at %.3g Hz%s", len(views), publisher.key, config.rate_hz,
                 ", looping" if loop else "")
     while not rt.stop.is_set():
         for frame, view in zip(frames, views):
-            if rt.stop.wait(ticker.remaining_s()):
+            if rt.stop.wait(pacer.wait_s(time.monotonic())):
                 return sent
             publisher.publish(replace(view, stamp_ns=time.time_ns()))
-            ticker.tick()
+            pacer.tick(time.monotonic())
             sent += 1
             rt.log.debug("sent %s", frame.name)
         if not loop:

@@ -3,9 +3,10 @@
 Conventions (checked against rendered scenes in tests/test_camera_render.py):
 
 - Pixel (u, v) = (column, row), origin top-left, integer coordinates at pixel
-  centres (OpenCV). MuJoCo's frustum is symmetric about the image centre, so
-  the principal point is ``cx = (W - 1) / 2``, ``cy = (H - 1) / 2``, and
-  ``fx = fy = (H / 2) / tan(fovy / 2)`` (square pixels).
+  centres (OpenCV): the house's one convention, in which MuJoCo's symmetric
+  frustum puts the principal point at ``cx = (W - 1) / 2``, ``cy = (H - 1) / 2``
+  with ``fx = fy = (H / 2) / tan(fovy / 2)``
+  (:func:`shared.projection.intrinsics_from_fovy`).
 - Depth is z-depth in metres along the optical axis; pixels that see nothing
   (the far plane) are 0, like a depth sensor without a return.
 - ``T_world_camera`` is the MuJoCo camera frame: +x right, +y up, looking
@@ -23,7 +24,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported: CPU rendering without a display
 
-import math
 from dataclasses import dataclass
 
 import mujoco
@@ -31,6 +31,7 @@ import numpy as np
 
 from camera_agent.errors import SceneError
 from shared.messages import MAX_IMAGE_SIDE, Intrinsics, Pose
+from shared.projection import intrinsics_from_fovy
 
 # A pixel this close to the far plane saw nothing.
 FAR_FRACTION = 0.999
@@ -90,12 +91,6 @@ def load_model(mjcf: str, *, assets: dict[str, bytes] | None = None, path: str |
 
 def camera_names(model: mujoco.MjModel) -> list[str]:
     return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) or f"#{i}" for i in range(model.ncam)]
-
-
-def intrinsics_from_fovy(fovy_deg: float, *, width: int, height: int) -> Intrinsics:
-    """Pinhole intrinsics of a MuJoCo camera (pixel-centre convention above)."""
-    f = (height / 2.0) / math.tan(math.radians(fovy_deg) / 2.0)
-    return Intrinsics(fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0)
 
 
 def image_size(model: mujoco.MjModel, camera_id: int, config: RenderConfig) -> tuple[int, int]:

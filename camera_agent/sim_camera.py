@@ -1,7 +1,8 @@
 """The MuJoCo camera: follows a world's SimState and renders what it shows.
 
 The world's owner (the arm agent) puts ``SimState`` on ``{prefix}/sim/{world}/state``
-and answers ``{prefix}/sim/{world}/model`` with the compiled scene. This loop
+and answers ``{prefix}/sim/{world}/model`` with the compiled scene (fetched
+through the model cache, :class:`~shared.sim_models.SimModels`). This loop
 keeps only the latest state (a one-slot mailbox, never a queue), renders it
 at most at the configured rate, and stamps each frame with that state's sim
 time. A new ``model_id`` makes it fetch the model again and rebuild the
@@ -18,14 +19,13 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from camera_agent.agent import CameraConfig, EncodedView, FramePublisher, Ticker
+from camera_agent.agent import CameraConfig, EncodedView, FramePublisher, frame_pacer
 from camera_agent.errors import SceneError
 from camera_agent.render import RenderConfig, SceneRenderer, load_model
 from camera_agent.sensor import SensorConfig, apply_sensor
-from shared import codec
-from shared.errors import SchemaError
-from shared.messages import SimModel, SimState
+from shared.messages import SimState
 from shared.session import AgentRuntime
+from shared.sim_models import SimModels
 
 REPEAT_S = 1.0
 WAITING_LOG_S = (2.0, 10.0)  # first "waiting" line, then one every ...
@@ -95,6 +95,7 @@ class SimCamera:
         self.state_key = rt.keys.sim_state(sim.world)
         self.model_key = rt.keys.sim_model(sim.world)
         self.latest = LatestState()
+        self.models = SimModels(rt, fetch_timeout_s=sim.fetch_timeout_s)
         self._renderer: SceneRenderer | None = None
         self._model_id: str | None = None
         self._next_fetch = 0.0
@@ -118,17 +119,17 @@ class SimCamera:
             self._close_renderer()
 
     def _loop(self, publisher: FramePublisher) -> None:
-        ticker, count, view, last_put = Ticker(self.config.rate_hz), 0, None, 0.0
+        pacer, count, view, last_put = frame_pacer(self.config.rate_hz), 0, None, 0.0
         quiet = QuietLog(self.rt.log, f"camera {self.config.camera}: waiting for {self.state_key}")
         while not self.rt.stop.is_set():
             state, new_count = self.latest.wait_newer(count, timeout_s=0.25)
             if new_count > count:
                 quiet.reset()
-                if self.rt.stop.wait(ticker.remaining_s()):
+                if self.rt.stop.wait(pacer.wait_s(time.monotonic())):
                     break
                 state, latest_count = self.latest.wait_newer(count, timeout_s=0)  # the freshest after the wait
                 fresh = self._render(state)
-                ticker.tick()
+                pacer.tick(time.monotonic())
                 if fresh is None:
                     continue  # not renderable yet (no scene): try the latest state again next tick
                 count, view = latest_count, fresh
@@ -169,13 +170,14 @@ class SimCamera:
         if time.monotonic() < self._next_fetch or state.model_id == self._failed_model_id:
             return False
         self._next_fetch = time.monotonic() + FETCH_RETRY_S
-        model = self._fetch()
+        self.rt.log.info("camera %s: fetching the scene from %s", self.config.camera, self.model_key)
+        model = self.models.get(self.sim.world, state.model_id)
         if model is None:
-            return False
-        if model.model_id != state.model_id:
-            # The world has moved on (or not yet answered for this scene): never
-            # render one scene's state with another scene's model.
-            self._next_fetch = 0.0
+            # No answer, or the world answered for another scene (the model cache
+            # keeps it for the states that name it): never render one scene's
+            # state with another scene's model.
+            self.rt.log.warning("camera %s: no model %s from %s yet; retrying", self.config.camera,
+                                state.model_id, self.model_key)
             return False
         try:
             compiled = load_model(model.mjcf, assets=model.assets)
@@ -186,22 +188,6 @@ class SimCamera:
             self._failed_model_id = model.model_id
             return False
         return True
-
-    def _fetch(self) -> SimModel | None:
-        self.rt.log.info("camera %s: fetching the scene from %s", self.config.camera, self.model_key)
-        try:
-            for reply in self.rt.session.get(self.model_key, timeout=self.sim.fetch_timeout_s):
-                if reply.ok is None:
-                    self.rt.log.warning("camera %s: %s answered an error: %s", self.config.camera, self.model_key,
-                                        reply.err.payload.to_string())
-                    continue
-                return codec.decode(reply.ok.payload.to_bytes(), SimModel)
-        except SchemaError as exc:
-            self.rt.log.error("camera %s: malformed model from %s: %s", self.config.camera, self.model_key, exc)
-            return None
-        self.rt.log.warning("camera %s: no answer from %s within %.0f s; retrying", self.config.camera,
-                            self.model_key, self.sim.fetch_timeout_s)
-        return None
 
     def _install(self, model: mujoco.MjModel, *, model_id: str | None) -> None:
         self._close_renderer()

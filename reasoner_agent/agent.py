@@ -30,7 +30,6 @@ import cv2
 import numpy as np
 import zenoh
 
-from reasoner_agent.frames import DEFAULT_RING, MAX_RING, FrameStore
 from reasoner_agent.grasp_wire import failed_grasp
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.result import GraspResult
@@ -40,6 +39,7 @@ from reasoner_agent.pool import PoolConfig, PoolMember
 from reasoner_agent.prompts import Prompts, load_prompts
 from reasoner_agent.reasoning import Method, Outcome, reason_on_frame
 from reasoner_agent.requests import Pending, RequestQueue
+from reasoner_agent.rings import DEFAULT_RING, MAX_RING, FrameStore
 from reasoner_agent.scene_hints import SceneHints
 from shared import codec
 from shared.errors import ConfigError

@@ -17,13 +17,13 @@ Poses and projections are :mod:`shared.projection`'s.
 from __future__ import annotations
 
 import threading
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from shared.errors import OracleGraspError
+from shared.memo import Memo
 from shared.messages import FrameRef, SimModel
 from shared.projection import Camera
 
@@ -88,24 +88,12 @@ class _CompiledScene:
         return body_id
 
 
-_scenes: OrderedDict[str, _CompiledScene] = OrderedDict()
-_scenes_lock = threading.Lock()
+_scenes: Memo[_CompiledScene] = Memo(MODEL_CACHE_SIZE)
 
 
 def _compiled(sim: SimModel) -> _CompiledScene:
     # Keyed by model_id and object body: a new scene always gets a new model_id.
-    key = f"{sim.world}/{sim.model_id}/{sim.object_body}"
-    with _scenes_lock:
-        scene = _scenes.get(key)
-        if scene is not None:
-            _scenes.move_to_end(key)
-            return scene
-    scene = _CompiledScene(sim)  # compiled outside the lock: it can take a while
-    with _scenes_lock:
-        _scenes[key] = scene
-        while len(_scenes) > MODEL_CACHE_SIZE:
-            _scenes.popitem(last=False)
-    return scene
+    return _scenes.get((sim.world, sim.model_id, sim.object_body), lambda: _CompiledScene(sim))
 
 
 def project_annotations(sim: SimModel, qpos: np.ndarray, frame: FrameRef) -> SceneHint:

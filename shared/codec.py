@@ -19,6 +19,7 @@ and the checks follow a plan made once per class.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import functools
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -144,6 +145,8 @@ def _to_wire(value: Any, big: list[bytes]) -> Any:
         return {k: _to_wire(v, big) for k, v in value.items()}
     if isinstance(value, np.generic):
         return value.item()
+    if isinstance(value, enum.Enum):
+        return value.value  # a protocol word goes on the wire as its string
     return value
 
 

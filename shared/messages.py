@@ -15,6 +15,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -28,10 +29,55 @@ COMPRESSED_IMAGE_ENCODINGS = ("jpeg", "png", "png_depth_u16_mm")
 IMAGE_ENCODINGS = tuple(RAW_IMAGE_BYTES_PER_PIXEL) + COMPRESSED_IMAGE_ENCODINGS
 MAX_IMAGE_SIDE = 8192
 
-ARM_MODES = ("idle", "moving", "picking", "stopped", "error")
-ARM_COMMANDS = ("home", "reset", "pick", "auto", "stop")
-PICK_STATUSES = ("succeeded", "failed", "refused", "timeout", "stopped", "error")
-GRASP_STATUSES = ("ok", "failed", "no_object")
+
+
+class ArmMode(StrEnum):
+    """What the arm is doing (``ArmState.mode``)."""
+
+    IDLE = "idle"
+    MOVING = "moving"
+    PICKING = "picking"
+    STOPPED = "stopped"
+    ERROR = "error"
+
+
+class CommandKind(StrEnum):
+    """What an ``ArmCommand`` asks (``ArmCommand.command``)."""
+
+    HOME = "home"
+    RESET = "reset"
+    PICK = "pick"
+    AUTO = "auto"
+    STOP = "stop"
+
+
+class PickStatus(StrEnum):
+    """How a pick ended (``PickResult.status``)."""
+
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    REFUSED = "refused"
+    TIMEOUT = "timeout"
+    STOPPED = "stopped"
+    ERROR = "error"
+
+
+class GraspStatus(StrEnum):
+    """Whether the method found a grasp (``Grasp.status``)."""
+
+    OK = "ok"
+    FAILED = "failed"
+    NO_OBJECT = "no_object"
+
+
+class Round(StrEnum):
+    """The method's round a GRP query belongs to (``CellSelection.round``)."""
+
+    INITIAL = "initial"
+    CROP = "crop"
+    ORIENTATION = "orientation"
+    FULL = "full"
+
 # The method a grasp request asks for: "paper" is ORACLE-Grasp as published;
 # "refined" adds the refinements below, each of which a request may turn off.
 METHODS = ("paper", "refined")
@@ -49,6 +95,17 @@ def _require(ok: bool, field_name: str, expected: str) -> None:
     # Raised as ValueError("field: expected"); the codec turns it into a SchemaError.
     if not ok:
         raise ValueError(f"{field_name}: {expected}")
+
+
+def _coerce(msg: object, field_name: str, kind: type[StrEnum]) -> None:
+    """Hold ``field_name`` as a member of ``kind`` (a message may be built from its
+    wire string); raises ValueError("field: one of [...]") for any other value."""
+    value = getattr(msg, field_name)
+    try:
+        member = kind(value)
+    except ValueError:
+        raise ValueError(f"{field_name}: one of {[m.value for m in kind]}") from None
+    object.__setattr__(msg, field_name, member)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -193,13 +250,16 @@ class CellSelection:
     """One GRP answer: which cell of which grid, mapped back to the original
     image as a polygon (pixel corners; a rectangle, rotated when the view was)."""
 
-    round: str  # "initial", "crop", "orientation", "full"
+    round: Round
     grid: tuple[int, int]  # (columns, rows)
     cell: int  # -1 when skipped
     polygon: list[tuple[float, float]] = field(default_factory=list)
     explanation: str = ""
     skipped: bool = False
     reason: str = ""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "round", Round)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -224,7 +284,7 @@ class Grasp:
     request_id: str = ""  # "" in continuous mode
     attempt: int = 0  # the request's attempt this grasp answers
     frame: FrameRef
-    status: str = "ok"
+    status: GraspStatus = GraspStatus.OK
     error: str = ""
     pixel: tuple[float, float] = (0.0, 0.0)  # (u, v) before depth refinement
     refined_pixel: tuple[float, float] = (0.0, 0.0)
@@ -244,7 +304,7 @@ class Grasp:
     refinements: list[str] = field(default_factory=list)  # those of "refined" that were on
 
     def __post_init__(self) -> None:
-        _require(self.status in GRASP_STATUSES, "status", f"one of {list(GRASP_STATUSES)}")
+        _coerce(self, "status", GraspStatus)
 
 
 @message
@@ -259,13 +319,13 @@ class ArmState:
     dq: tuple[float, ...] = ()
     gripper_width_m: float = 0.0
     T_world_ee: Pose = field(default_factory=Pose)
-    mode: str = "idle"
+    mode: ArmMode = ArmMode.IDLE
     # The request id of the last command the arm finished (home, reset, pick, auto),
     # so that an operator waiting on a home or a reset knows when it is done.
     last_command_id: str = ""
 
     def __post_init__(self) -> None:
-        _require(self.mode in ARM_MODES, "mode", f"one of {list(ARM_MODES)}")
+        _coerce(self, "mode", ArmMode)
 
 
 @message
@@ -299,7 +359,7 @@ class PickResult:
     header: Header
     arm: str
     request_id: str = ""
-    status: str
+    status: PickStatus
     success: bool = False
     reason: str = ""
     object_name: str = ""
@@ -308,7 +368,7 @@ class PickResult:
     timings_s: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        _require(self.status in PICK_STATUSES, "status", f"one of {list(PICK_STATUSES)}")
+        _coerce(self, "status", PickStatus)
 
 
 @message
@@ -318,7 +378,7 @@ class ArmCommand:
     VERSION = 1
 
     header: Header
-    command: str
+    command: CommandKind
     request_id: str = ""
     camera: str = "overhead"
     object_name: str = ""  # reset: a named object; "" = seeded random
@@ -327,7 +387,7 @@ class ArmCommand:
     options: GraspOptions | None = None
 
     def __post_init__(self) -> None:
-        _require(self.command in ARM_COMMANDS, "command", f"one of {list(ARM_COMMANDS)}")
+        _coerce(self, "command", CommandKind)
 
 
 @message

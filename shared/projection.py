@@ -3,12 +3,20 @@ the ground truth: quaternion poses, the pinhole camera of a
 :class:`~shared.messages.FrameRef`, pixel ↔ camera ↔ world.
 
 Frames: ``FrameRef.T_world_camera`` follows MuJoCo (the camera looks along −z,
-+x right, +y up); the image has u right, v down; pixel (u, v) is a continuous
-coordinate in the frame's intrinsics (``cx = W/2`` puts the optical axis on
-the boundary between the two middle columns, as MuJoCo's renderer does).
++x right, +y up); camera points (``p_camera``) are OpenCV's (x right, y down,
+z forward); the image has u right, v down.
+
+One principal point convention for every image of the house: pixel (u, v)
+is (column, row) with integer coordinates at pixel centres, so that
+``depth[round(v), round(u)]`` is the pixel a point falls in. MuJoCo's frustum
+is symmetric about the image centre, which is then ``cx = (W − 1) / 2``,
+``cy = (H − 1) / 2`` (:func:`intrinsics_from_fovy`); a frame from a real
+camera carries its own calibrated ``cx, cy`` in the same convention.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -33,6 +41,13 @@ def pose_matrix(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
     return R, np.asarray(pose.p, dtype=float)
 
 
+def intrinsics_from_fovy(fovy_deg: float, *, width: int, height: int) -> Intrinsics:
+    """Pinhole intrinsics of a MuJoCo camera: square pixels, ``fy = (H / 2) / tan(fovy / 2)``,
+    principal point at the image centre in the pixel-centre convention above."""
+    f = (height / 2.0) / math.tan(math.radians(fovy_deg) / 2.0)
+    return Intrinsics(fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0)
+
+
 # OpenCV camera axes (x right, y down, z forward) ↔ MuJoCo's (x right, y up, z backward);
 # the flip is its own inverse.
 CV_FROM_MJ = np.diag([1.0, -1.0, -1.0])
@@ -51,7 +66,9 @@ def camera_to_world(p_camera_cv, T_world_camera: Pose) -> np.ndarray:
 
 
 class Camera:
-    """A FrameRef's pinhole camera, in OpenCV axes (x right, y down, z forward)."""
+    """A FrameRef's pinhole camera, in OpenCV axes (x right, y down, z forward):
+    the one world → pixel projection of the house (ground truth, the arm's
+    truth grasps, eval)."""
 
     def __init__(self, frame: FrameRef) -> None:
         R_world_cam, p_world_cam = pose_matrix(frame.T_world_camera)
@@ -75,9 +92,10 @@ class Camera:
         # Differential of the projection: the image direction the axis takes at that point.
         du = self.f[0] * (dx * z - x * dz) / z**2
         dv = self.f[1] * (dy * z - y * dz) / z**2
-        u, v = self.f * np.array([x, y]) / z + self.c
+        u, v = self.project(np.array([x, y, z]))
         return float(u), float(v), wrap_half_turn(np.arctan2(dv, du)), float(z)
 
     def project(self, p_cam: np.ndarray) -> np.ndarray:
-        """Points (N, 3) in the OpenCV camera frame, in front of it → pixels (N, 2)."""
-        return self.f * p_cam[:, :2] / p_cam[:, 2:3] + self.c
+        """Points (N, 3) or (3,) in the OpenCV camera frame, in front of it → pixels (N, 2) or (2,)."""
+        p_cam = np.asarray(p_cam, dtype=float)
+        return self.f * p_cam[..., :2] / p_cam[..., 2:3] + self.c

@@ -152,6 +152,7 @@ class AgentRuntime:
         self._given_session = session
         self._handle_signals = handle_signals
         self._declared: list[Any] = []
+        self._reply_errors_logged: set[str] = set()
         self._old_handlers: dict[int, Any] = {}
         self.session: zenoh.Session | None = None
 
@@ -194,6 +195,27 @@ class AgentRuntime:
         sub = self.session.declare_subscriber(key, on_sample)
         self._declared.append(sub)
         return sub
+
+    def query(self, key: str, cls: type[M], *, timeout_s: float) -> M | None:
+        """The first reply to a get on ``key`` that decodes as ``cls``; None when none came in ``timeout_s``.
+
+        A malformed reply goes through the malformed counter (counted, logged,
+        dropped) like a malformed sample; a reply error is logged, once per key.
+        """
+        for reply in self.session.get(key, timeout=timeout_s):
+            if reply.ok is None:
+                self._reply_error(key, reply.err.payload.to_string())
+                continue
+            try:
+                return codec.decode(reply.ok.payload.to_bytes(), cls)
+            except Exception as exc:  # noqa: BLE001 - a bad reply is dropped like a bad sample
+                self.malformed.record(key, exc)
+        return None
+
+    def _reply_error(self, key: str, error: str) -> None:
+        first = key not in self._reply_errors_logged
+        self._reply_errors_logged.add(key)
+        self.log.log(logging.WARNING if first else logging.DEBUG, "%s answered an error: %s", key, error)
 
     def declare(self, entity: Any) -> Any:
         """Track a publisher/queryable/subscriber so it is undeclared before close."""

@@ -3,7 +3,7 @@
 Each class gets a plan once: per field its name, a converter
 ``(raw, schema, path) -> value`` that checks it, whether it has a default, and
 its hint. Supported hints: ``int``, ``float``, ``str``, ``bool``, ``bytes``,
-``numpy.ndarray``, ``tuple[float, ...]`` and fixed tuples, ``list[X]``,
+``str`` enums (a protocol word: the member of its wire value), ``numpy.ndarray``, ``tuple[float, ...]`` and fixed tuples, ``list[X]``,
 ``dict[str, X]``, ``X | None`` and nested dataclasses. Every failure is one
 :class:`~shared.errors.SchemaError` naming the schema, the field path
 (``T_world_camera.p[1]``) and what was expected.
@@ -12,6 +12,7 @@ its hint. Supported hints: ``int``, ``float``, ``str``, ``bool``, ``bytes``,
 from __future__ import annotations
 
 import dataclasses
+import enum
 import functools
 import types
 import typing
@@ -71,6 +72,8 @@ def _converter(hint: Any) -> Converter:
         return lambda raw, schema, path: raw
     if hint in _SCALARS:
         return _SCALARS[hint]
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        return _enum(hint)
     if hint is np.ndarray:
         return _array
     if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
@@ -124,6 +127,19 @@ def _str(raw: Any, schema: str, path: str) -> str:
 
 def _bytes(raw: Any, schema: str, path: str) -> bytes:
     return _check(raw, bytes, schema, path, "bytes")
+
+
+def _enum(kind: type[enum.Enum]) -> Converter:
+    by_value = {member.value: member for member in kind}
+    expected = f"one of {list(by_value)}"
+
+    def convert(raw: Any, schema: str, path: str) -> enum.Enum:
+        member = by_value.get(raw) if isinstance(raw, str) else None
+        if member is None:
+            raise SchemaError(schema, path, expected, _got(raw))
+        return member
+
+    return convert
 
 
 _SCALARS: dict[Any, Converter] = {bool: _bool, int: _int, float: _float, str: _str, bytes: _bytes}

@@ -21,7 +21,6 @@ import numpy as np
 import pytest
 
 from arm_agent.agent import ArmAgent, ArmConfig
-from arm_agent.deproject import camera_to_world
 from arm_agent.limits import ArmLimits
 from arm_agent.pick_plan import PickConfig
 from arm_agent.planner import Planner
@@ -35,6 +34,7 @@ from shared.keys import Keys
 from shared.messages import (
     ArmCommand, ArmState, Grasp, GraspRequest, Header, PickResult, Pose, SimModel, SimState, Trajectory,
 )
+from shared.projection import camera_to_world
 from shared.session import AgentRuntime
 from tests.helpers.inbox import Inbox
 from tests.helpers.mesh_panda import write_mesh_panda
@@ -220,7 +220,7 @@ def _under_table(reasoner, request):
     scale = (g.depth_m + 0.1) / g.depth_m  # 10 cm deeper along the same ray
     p_cam = tuple(v * scale for v in g.p_camera)
     return replace(g, depth_m=g.depth_m * scale, p_camera=p_cam,
-                   p_world=tuple(camera_to_world(g.frame, np.array(p_cam))))
+                   p_world=tuple(camera_to_world(np.array(p_cam), g.frame.T_world_camera)))
 
 
 def _stale(reasoner, request):

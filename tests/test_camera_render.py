@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from camera_agent.errors import SceneError
-from camera_agent.render import RenderConfig, SceneRenderer, intrinsics_from_fovy, load_model
+from camera_agent.render import RenderConfig, SceneRenderer, load_model
+from shared.projection import intrinsics_from_fovy
 
 TABLE_Z = 0.30  # top face of the table box
 BOX = (0.05, -0.04, 0.02)  # centre x, y and half side of a cube resting on the table

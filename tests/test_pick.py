@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from arm_agent.deproject import DeprojectionError, camera_to_world, deproject
+from arm_agent.deproject import DeprojectionError, deproject
 from arm_agent.ik import wrap_angle
 from arm_agent.objects import object_names
 from arm_agent.pick_plan import PickConfig, grasp_height, plan_pick
@@ -20,6 +20,7 @@ from arm_agent.truth import annotated_grasp, camera_frame, object_extent, off_ob
 from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.world import OBSERVE_Q
 from shared.messages import replace
+from shared.projection import camera_to_world
 from tests.helpers.mesh_panda import write_mesh_panda
 
 EXPECT = Expectation(request_id="t", not_before_ns=0)
@@ -175,7 +176,7 @@ def test_deprojection_refuses_a_point_that_does_not_match_its_frame() -> None:
 def test_camera_frame_round_trip() -> None:
     workcell = ready_workcell("kettle", seed=0)
     frame = camera_frame(workcell.world.model, workcell.world.data, "overhead", stamp_ns=0)
-    p_world = camera_to_world(frame, np.array([0.1, -0.05, 0.9]))
+    p_world = camera_to_world(np.array([0.1, -0.05, 0.9]), frame.T_world_camera)
     assert p_world[2] == pytest.approx(frame.T_world_camera.p[2] - 0.9)  # looking straight down
     corners = object_extent(workcell.world.model, workcell.world.data, OBJECT_BODY)
     assert corners[:, 2].min() > TABLE_TOP_Z - 0.005

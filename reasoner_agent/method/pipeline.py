@@ -32,13 +32,13 @@ from reasoner_agent.method import depth as depth_refinement
 from reasoner_agent.method.config import MethodConfig, refinements_of
 from reasoner_agent.method.geometry import aggregate, polygon_centre
 from reasoner_agent.method.grids import MAX_GRIDS, grid_schedule
-from reasoner_agent.method.result import STATUS_FAILED, GraspResult
+from reasoner_agent.method.result import GraspResult
 from reasoner_agent.method.rounds import run_round
 from reasoner_agent.method.stopping import converged, crop_region
 from reasoner_agent.method.views import Region, identity_view, make_view
 from reasoner_agent.oracles.base import Oracle, SceneHint
 from reasoner_agent.prompts import Prompts, load_prompts
-from shared.messages import GraspOptions, Intrinsics
+from shared.messages import GraspOptions, GraspStatus, Intrinsics, Round
 
 
 class _Run:
@@ -62,7 +62,7 @@ class _Run:
                                 brief_explanation=self.options.brief_explanation,
                                 scene_context=self.options.scene_context)
 
-    def round(self, name: str, spec, count: int) -> list[np.ndarray]:
+    def round(self, name: Round, spec, count: int) -> list[np.ndarray]:
         """Run ``count`` picks on view ``spec``; the masks of this round."""
         start = len(self.picks)
         outcome = run_round(self.oracle, self.rgb, self.depth, spec, self.grids[start:start + count],
@@ -87,10 +87,10 @@ def _search(run: _Run) -> tuple[bool, Region | None]:
     """Rounds 2–3: initial, then crop or the rest to K. Returns (stopped early, crop)."""
     opts, full = run.options, Region.full(run.width, run.height)
     m = opts.early_stop_window
-    first = run.round("initial", identity_view(run.width, run.height), m)
+    first = run.round(Round.INITIAL, identity_view(run.width, run.height), m)
     if opts.early_stop and converged(_centres(first), rho=opts.early_stop_rho, diagonal=full.diagonal):
         crop = crop_region(first, width=run.width, height=run.height, min_side=run.config.min_crop_px)
-        cropped = run.round("crop", run.view_of(crop), m)
+        cropped = run.round(Round.CROP, run.view_of(crop), m)
         if converged(_centres(cropped), rho=opts.early_stop_rho, diagonal=crop.diagonal):
             return True, crop
         crop_used = crop
@@ -98,7 +98,7 @@ def _search(run: _Run) -> tuple[bool, Region | None]:
         crop_used = None
     left = opts.iterations - len(run.picks)
     if left > 0:
-        run.round("full", identity_view(run.width, run.height), left)
+        run.round(Round.FULL, identity_view(run.width, run.height), left)
     return False, crop_used
 
 
@@ -111,7 +111,7 @@ def _orient(run: _Run, crop: Region | None, stopped_early: bool) -> float | None
         return None
     if abs(math.degrees(alpha)) > run.config.alpha_min_deg:
         region = crop if (stopped_early and crop is not None) else Region.full(run.width, run.height)
-        run.round("orientation", run.view_of(region, alpha), run.options.early_stop_window)
+        run.round(Round.ORIENTATION, run.view_of(region, alpha), run.options.early_stop_window)
     return math.degrees(alpha)
 
 
@@ -166,7 +166,7 @@ def _finish(run: _Run, *, t0, scp_s, grp_s, stopped_early, crop, alpha_deg, intr
     timings = {"scp": scp_s, "grp": grp_s, "views": run.views_s}
     if not run.masks:
         timings.update(aggregate=0.0, refine=0.0)
-        return GraspResult(status=STATUS_FAILED, error=f"every one of the {len(run.picks)} picks was skipped",
+        return GraspResult(status=GraspStatus.FAILED, error=f"every one of the {len(run.picks)} picks was skipped",
                            timings_s=_totals(timings, t0, scp_s + run.wait_s), **common)
     t_agg = time.perf_counter()
     agg = aggregate(run.masks, iou_threshold=run.options.iou_threshold)

@@ -12,10 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from shared.messages import CellSelection
-
-STATUS_OK = "ok"
-STATUS_FAILED = "failed"
+from shared.messages import CellSelection, GraspStatus, Round
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -25,7 +22,7 @@ class SelectionRecord:
     skipped); ``wait_s`` the time the oracle took."""
 
     index: int
-    round: str
+    round: Round
     grid: tuple[int, int]
     cell: int | None
     polygon: tuple[tuple[float, float], ...] = ()
@@ -60,7 +57,7 @@ class GraspResult:
     those of ``refined`` that were on.
     """
 
-    status: str = STATUS_OK
+    status: GraspStatus = GraspStatus.OK
     error: str = ""
     image_size: tuple[int, int] = (0, 0)  # (width, height)
     pixel: tuple[float, float] = (0.0, 0.0)
@@ -88,7 +85,7 @@ class GraspResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == STATUS_OK
+        return self.status == GraspStatus.OK
 
     @property
     def angle_deg(self) -> float:

@@ -19,6 +19,7 @@ import numpy as np
 
 from shared.annotations import PixelAnnotation, SceneHint
 from shared.errors import OracleGraspError
+from shared.messages import Round
 
 # The hint types are part of the oracle seam: oracles import them from here.
 __all__ = ["CellAnswer", "GridView", "Oracle", "OracleError", "OracleUnavailable", "PixelAnnotation", "SceneHint"]
@@ -50,9 +51,9 @@ class GridView:
     rows: int
     cells_px: np.ndarray
     view_from_original: np.ndarray
-    round: str = "initial"
+    round: Round = Round.INITIAL
     hint: SceneHint | None = None
-    index: int = 0  # the pick's number in its run (0, 1, ...), in schedule order: replays key on it
+    index: int = 0  # the query's number in its run (0, 1, ...), in schedule order: replays key on it
 
     @property
     def n_cells(self) -> int:

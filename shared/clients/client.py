@@ -12,7 +12,6 @@ import time
 import uuid
 from typing import Any, Callable
 
-from shared import codec
 from shared.errors import OracleGraspError
 from shared.messages import (
     ArmCommand, ArmState, Grasp, GraspOptions, GraspRequest, Header, PickResult, SimModel, SimState,
@@ -20,6 +19,7 @@ from shared.messages import (
 from shared.requester import RequestWatch
 from shared.scene_state import WorldSnapshot
 from shared.session import AgentRuntime
+from shared.sim_models import SimModels
 
 
 def put_command(rt: AgentRuntime, *, arm: str, command: str, **fields: Any) -> ArmCommand:
@@ -82,6 +82,7 @@ class WorkcellClient:
     def __init__(self, rt: AgentRuntime, *, arm: str = "panda", world: str = "cell", camera: str = "overhead",
                  watchdog: Callable[[], None] = lambda: None) -> None:
         self.rt, self.arm, self.world, self.camera = rt, arm, world, camera
+        self.models = SimModels(rt, fetch_timeout_s=10.0)
         self.results, self.grasps, self.states, self.arm_states = (_Mailbox(watchdog) for _ in range(4))
         k = rt.keys
         rt.subscribe(k.arm_result(arm), PickResult, self.results.put)
@@ -102,22 +103,29 @@ class WorkcellClient:
     def command(self, command: str, **fields: Any) -> ArmCommand:
         return put_command(self.rt, arm=self.arm, command=command, **fields)
 
-    def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
-        for reply in self.rt.session.get(self.rt.keys.sim_model(self.world), timeout=timeout_s):
-            if reply.ok is not None:
-                return codec.decode(reply.ok.payload.to_bytes(), SimModel)
-        raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within {timeout_s:.0f} s")
+    def sim_model(self) -> SimModel:
+        """The model the world serves now; raises StepTimeout when it does not answer."""
+        model = self.models.fetch(self.world)
+        if model is None:
+            raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within "
+                              f"{self.models.fetch_timeout_s:.0f} s")
+        return model
 
     def reset(self, *, seed: int = -1, object_name: str = "", timeout_s: float = 60.0) -> WorldSnapshot:
-        """A new scene; returns once the world publishes its new model id."""
+        """A new scene; returns once the world publishes its new model id and serves that model."""
+        deadline = time.monotonic() + timeout_s
         before = self.states.latest()
         old_id = before.model_id if before is not None else None
         self.command("reset", seed=seed, object_name=object_name)
         state = self.states.wait(lambda s: s.model_id != old_id, timeout_s, "new scene (SimState with a new model id)")
-        model = self.sim_model()
-        while model.model_id != state.model_id:  # the queryable may answer for the previous scene once
-            state = self.states.wait(lambda s: True, timeout_s, "SimState")
-            model = self.sim_model()
+        model = self.models.get(self.world, state.model_id)
+        while model is None:  # the queryable may answer for the previous scene once
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise StepTimeout(f"no SimModel {state.model_id} on {self.rt.keys.sim_model(self.world)} "
+                                  f"within {timeout_s:.0f} s")
+            state = self.states.wait(lambda s: True, left, "SimState")
+            model = self.models.get(self.world, state.model_id)
         return WorldSnapshot(model=model, state=state)
 
     def pick(self, *, options: GraspOptions | None = None, timeout_s: float = 180.0) -> tuple[PickResult, Grasp | None]:

@@ -32,7 +32,7 @@ from shared.clients.object_names import resolve_object
 from shared.errors import ConfigError
 from shared.keys import Keys
 from shared.logs import setup_logging
-from shared.messages import ARM_COMMANDS, ArmCommand, ArmState, PickResult
+from shared.messages import ArmCommand, ArmState, CommandKind, PickResult
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_NO_ANSWER = 0, 1, 2, 3
@@ -43,6 +43,8 @@ DONE_MODE = {"home": "idle", "reset": "idle", "stop": "stopped"}  # the arm's mo
 EPILOG = """\
 exit status: 0 done (every pick succeeded), 1 a pick did not succeed (failed, refused, timeout, stopped, error)
 or home/reset did not finish, 2 bad input, 3 no arm (or router) answered within the timeouts."""
+
+COMMANDS = tuple(kind.value for kind in CommandKind)
 
 
 class NoArm(StepTimeout):
@@ -65,8 +67,8 @@ class CommandRequest:
     arm_timeout_s: float = 10.0  # for the router and the arm's liveliness token
 
     def __post_init__(self) -> None:
-        if self.command not in ARM_COMMANDS:
-            raise ConfigError(f"command {self.command!r}: expected one of {', '.join(ARM_COMMANDS)}")
+        if self.command not in COMMANDS:
+            raise ConfigError(f"command {self.command!r}: expected one of {', '.join(COMMANDS)}")
         if (self.object_name or self.seed >= 0) and self.command not in SCENE_COMMANDS:
             raise ConfigError(f"--object and --seed apply to {', '.join(SCENE_COMMANDS)}, not {self.command}")
         if self.seed < -1:
@@ -202,7 +204,7 @@ class _Printer:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="oracle-grasp command", description=__doc__.split("\n\n")[0], epilog=EPILOG)
-    p.add_argument("command", choices=ARM_COMMANDS, help="home, reset (a new scene), pick, auto (--count picks), stop")
+    p.add_argument("command", choices=COMMANDS, help="home, reset (a new scene), pick, auto (--count picks), stop")
     p.add_argument("--arm", default="panda", help="arm name in arm/{arm}/command (default: panda)")
     p.add_argument("--world", default="cell", help="world name in sim/{world}/... (default: cell)")
     p.add_argument("--camera", default="overhead", help="camera the pick asks a grasp of (default: overhead)")

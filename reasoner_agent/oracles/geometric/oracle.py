@@ -22,14 +22,9 @@ when the picks of a round ask at the same time). The scene hint is ignored.
 
 from __future__ import annotations
 
-import threading
 import time
 import zlib
-from collections import OrderedDict
-from collections.abc import Callable
-from concurrent.futures import Future
 from dataclasses import dataclass, fields
-from typing import Generic, TypeVar
 
 import cv2
 import numpy as np
@@ -40,13 +35,12 @@ from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, re
 from reasoner_agent.oracles.geometric.shape import ObjectShape, analyse
 from reasoner_agent.oracles.geometric.wording import describe_shape, explain_selection
 from shared.errors import ConfigError
+from shared.memo import Memo
 
 MAX_MEAN_GREY_DIFFERENCE = 12.0  # a view and a warped source closer than this show the same frame
 MIN_SHARED_FRACTION = 0.3  # of the view's pixels, for that comparison to count
 PART_ROUNDS = ("crop", "orientation")  # rounds whose views show a part of the frame, or turn it
 PICKS = ("along-part", "best-share")
-
-T = TypeVar("T")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -69,47 +63,6 @@ class _ViewHeat:
     shape: ObjectShape
     peak: tuple[float, float] | None  # the region's centre in view work pixels (may lie outside); None: no object
     part: PartAxis | None  # the region's axis in view work pixels
-
-
-class Memo(Generic[T]):
-    """A small thread-safe LRU cache. Concurrent askers of one key wait for the
-    first one's value instead of computing it again; a failed computation is
-    forgotten, so the next asker tries again."""
-
-    def __init__(self, size: int) -> None:
-        self._size = size
-        self._lock = threading.Lock()
-        self._items: OrderedDict[bytes, Future] = OrderedDict()
-
-    def get(self, key: bytes, compute: Callable[[], T]) -> T:
-        with self._lock:
-            future = self._items.get(key)
-            owner = future is None
-            if owner:
-                future = self._items[key] = Future()
-                while len(self._items) > self._size:
-                    self._items.popitem(last=False)
-            else:
-                self._items.move_to_end(key)
-        if owner:
-            try:
-                future.set_result(compute())
-            except BaseException as exc:
-                with self._lock:
-                    if self._items.get(key) is future:
-                        del self._items[key]
-                future.set_exception(exc)
-        return future.result()
-
-    def values(self) -> list[T]:
-        """The computed values, most recently used first."""
-        with self._lock:
-            futures = list(reversed(self._items.values()))
-        return [f.result() for f in futures if f.done() and f.exception() is None]
-
-    def clear(self) -> None:
-        with self._lock:
-            self._items.clear()
 
 
 class GeometricOracle:
