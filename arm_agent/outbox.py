@@ -44,6 +44,7 @@ class ArmOutbox:
         self.arm_rate_hz, self.idle_arm_rate_hz = arm_rate_hz, idle_arm_rate_hz
         self._pacers = {"sim": RatePacer(sim_rate_hz), "arm": RatePacer(idle_arm_rate_hz)}
         self._seq = {"sim": 0, "arm": 0, "trajectory": 0, "result": 0}
+        self.last_command_id = ""  # the request id of the last command finished, named in every ArmState
         self.model_reply = self._encode_model()
 
     def state(self, mode: ArmMode, *, force: bool = False) -> None:
@@ -54,7 +55,8 @@ class ArmOutbox:
             state = self.workcell.sim_state(self.world, seq=self._next("sim"))
             self.bus.put(self.keys.sim_state(self.world), state, drop=True)
         if self._pacers["arm"].due(now) or force:
-            state = self.workcell.arm_state(self.arm, mode=mode, seq=self._next("arm"))
+            state = self.workcell.arm_state(self.arm, mode=mode, seq=self._next("arm"),
+                                            last_command_id=self.last_command_id)
             self.bus.put(self.keys.arm_state(self.arm), state, drop=True)
 
     def trajectory(self, plan: Plan, *, request_id: str) -> None:

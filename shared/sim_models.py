@@ -39,9 +39,11 @@ class SimModels:
                          model.model_id, model_id)
         return None
 
-    def fetch(self, world: str) -> SimModel | None:
-        """The model ``world`` serves now (kept), or None when it does not answer in time."""
-        model = self.rt.query(self.rt.keys.sim_model(world), SimModel, timeout_s=self.fetch_timeout_s)
+    def fetch(self, world: str, *, timeout_s: float | None = None) -> SimModel | None:
+        """The model ``world`` serves now (kept), or None when it does not answer within
+        ``timeout_s`` (default: the cache's ``fetch_timeout_s``)."""
+        wait_s = self.fetch_timeout_s if timeout_s is None else timeout_s
+        model = self.rt.query(self.rt.keys.sim_model(world), SimModel, timeout_s=wait_s)
         if model is not None:
             self._models.put((world, model.model_id), model)
         return model

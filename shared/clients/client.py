@@ -103,12 +103,11 @@ class WorkcellClient:
     def command(self, command: str, **fields: Any) -> ArmCommand:
         return put_command(self.rt, arm=self.arm, command=command, **fields)
 
-    def sim_model(self) -> SimModel:
-        """The model the world serves now; raises StepTimeout when it does not answer."""
-        model = self.models.fetch(self.world)
+    def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
+        """The model the world serves now; raises StepTimeout when it does not answer in ``timeout_s``."""
+        model = self.models.fetch(self.world, timeout_s=timeout_s)
         if model is None:
-            raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within "
-                              f"{self.models.fetch_timeout_s:.0f} s")
+            raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within {timeout_s:.0f} s")
         return model
 
     def reset(self, *, seed: int = -1, object_name: str = "", timeout_s: float = 60.0) -> WorldSnapshot:
