@@ -6,18 +6,19 @@ import argparse
 import sys
 
 from arm_agent.agent import ArmAgent, ArmConfig
-from arm_agent.objects import add_object_file, get_object, object_names
+from arm_agent.objects import add_object_file, get_object, object_names, reset_names
 from arm_agent.objects.files import MESH_SUFFIXES, MJCF_SUFFIXES
 from arm_agent.room import SCENES
 from arm_agent.scene import robot_mjcf_path
 from arm_agent.workcell import WorkcellConfig
-from shared.errors import ConfigError
+from shared.cli_parser import CliParser
+from shared.errors import ConfigError, Stopped
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = CliParser(
         prog="oracle-grasp arm",
         description="Own the simulated cell (Franka Panda, table, one object), publish its state, and pick "
                     "objects: on a 'pick' command the arm asks the reasoner for a grasp, checks it, plans it "
@@ -51,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scale of --object-mesh to metres (default: 1; 0.001 for millimetres)")
     g.add_argument("--grasp-timeout-s", type=float, default=60.0, metavar="S",
                    help="how long a pick waits for a grasp before it ends with 'timeout' (default: 60)")
+    parser.add_argument("--list-objects", action="store_true",
+                        help="print the object library, one name a line, and exit (for clients checking names)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
     return parser
 
@@ -91,14 +94,19 @@ def _first_object(args: argparse.Namespace) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.list_objects:
+        print("\n".join(reset_names()))
+        return 0
     setup_logging(args.verbose)
     try:
         settings = settings_from_args(args)
         config = config_from_args(args)
         with AgentRuntime(role="arm", ident=config.arm, settings=settings) as rt:
             ArmAgent(rt, config).run()
+    except Stopped:
+        return 0  # stopped before it was up: the log says so, like any stop
     except ConfigError as exc:
-        print(f"oracle-grasp arm: {exc}", file=sys.stderr)
+        print(f"oracle-grasp arm: error: {exc}", file=sys.stderr)
         return 2
     return 0
 

@@ -6,16 +6,8 @@ module only dispatches by name, so ``shared`` never imports an agent.
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument parser for a sub-command whose errors are one line, not the whole usage."""
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: {message} (see --help)\n")
-
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
