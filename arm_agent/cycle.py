@@ -31,7 +31,7 @@ import queue
 import time
 import uuid
 from dataclasses import replace
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from arm_agent.outbox import ArmOutbox
 from arm_agent.safety import Expectation, GraspRefused, vet
@@ -39,6 +39,9 @@ from arm_agent.workcell import Workcell
 from shared.memo import Memo
 from shared.messages import ArmCommand, ArmMode, Grasp, GraspRequest, Header, PickResult, PickStatus
 from shared.requester import RequestWatch
+
+if TYPE_CHECKING:
+    from arm_agent.agent import ArmConfig
 
 _RECENT_REQUESTS = 64  # expectations kept so that a late grasp is refused for its deadline
 
@@ -53,9 +56,9 @@ class PickCycle:
     """The arm's commands on the sim thread: home, reset, pick, auto (see the module docstring)."""
 
     def __init__(self, *, workcell: Workcell, outbox: ArmOutbox, grasps: "queue.Queue[tuple[int, Grasp]]",
-                 grasp_timeout_s: float, log: logging.Logger) -> None:
+                 config: "ArmConfig", log: logging.Logger) -> None:
         self.workcell, self.outbox, self.grasps = workcell, outbox, grasps
-        self.grasp_timeout_s = grasp_timeout_s
+        self.config = config  # grasp_timeout_s, and the scene and bus names of a camera
         self.log = log
         self.recent: Memo[Expectation] = Memo(_RECENT_REQUESTS)
         self.free_running_grasps = 0
@@ -97,19 +100,20 @@ class PickCycle:
         workcell = self.workcell
         request_id = cmd.request_id or _new_id()
         started = time.perf_counter()
-        if not self.go_observe(halted, mode=ArmMode.MOVING, camera=cmd.camera):
+        scene_camera, camera = self.config.scene_camera(cmd.camera), self.config.bus_camera(cmd.camera)
+        if not self.go_observe(halted, mode=ArmMode.MOVING, camera=scene_camera):
             return self.publish_stopped(request_id, "stopped on the way to the observe pose")
         expect = Expectation(request_id=request_id, not_before_ns=workcell.sim.time_ns,
-                             deadline_wall_ns=time.time_ns() + int(self.grasp_timeout_s * 1e9))
+                             deadline_wall_ns=time.time_ns() + int(self.config.grasp_timeout_s * 1e9))
         self.recent.put(request_id, expect)
         self.outbox.state(ArmMode.PICKING, force=True)
         request = GraspRequest(
-            header=Header.now(stamp_ns=workcell.sim.time_ns), request_id=request_id, camera=cmd.camera,
+            header=Header.now(stamp_ns=workcell.sim.time_ns), request_id=request_id, camera=camera,
             not_before_ns=expect.not_before_ns, deadline_wall_ns=expect.deadline_wall_ns, options=cmd.options)
         if self.watch is not None:
             self.watch.begin(request)
         self.outbox.request(request)
-        self.log.info("pick %s: asked %s for a grasp (not before %d ns)", request_id, cmd.camera, expect.not_before_ns)
+        self.log.info("pick %s: asked %s for a grasp (not before %d ns)", request_id, camera, expect.not_before_ns)
         asked = time.perf_counter()
         try:
             got = self._await(expect, halted)
@@ -121,9 +125,9 @@ class PickCycle:
             if halted.is_set():
                 return self.publish_stopped(request_id, "stopped while waiting for a grasp")
             return self.outbox.result(request_id, PickStatus.TIMEOUT, f"no grasp for request {request_id} within "
-                                      f"{self.grasp_timeout_s:g} s; the arm stays where it is", timings_s=timings)
+                                      f"{self.config.grasp_timeout_s:g} s; the arm stays where it is", timings_s=timings)
         arrived_wall_ns, grasp = got
-        return self._execute(grasp, expect, arrived_wall_ns, halted, camera=cmd.camera, timings=timings,
+        return self._execute(grasp, expect, arrived_wall_ns, halted, camera=scene_camera, timings=timings,
                              started=started)
 
     def publish_stopped(self, request_id: str, reason: str) -> PickResult:

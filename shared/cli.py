@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("reasoner_agent.predict", "run ORACLE-Grasp on image files"),
     "command": ("shared.clients.command", "send the arm a command (home, reset, pick, auto, stop) and wait for its answer"),
     "demo": ("shared.clients.demo", "the whole cell on this machine: router, agents, recorder, N picks"),
+    "pool": ("shared.clients.pool_status", "the pool of reasoners: which are up, in flight, served"),
     "eval": ("shared.clients.evaluate", "reproduce the paper's tables on the simulated object library"),
     "rereason": ("shared.clients.rereason.run", "run the method again on recorded frames, compare the grasps"),
     "view": ("shared.clients.view_cli", "serve the cell live to Foxglove over its WebSocket protocol"),

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from arm_agent.agent import ArmConfig
 from arm_agent.cycle import PickCycle
 from arm_agent.outbox import ArmOutbox
 from arm_agent.truth import annotated_grasp
@@ -55,7 +56,7 @@ def cycle_on(bus: ListBus, *, grasp_timeout_s: float = 5.0) -> tuple[PickCycle, 
     outbox = ArmOutbox(bus, workcell=workcell, world="cell", arm="panda", sim_rate_hz=40.0, arm_rate_hz=60.0,
                        idle_arm_rate_hz=10.0)
     grasps: queue.Queue = queue.Queue()
-    cycle = PickCycle(workcell=workcell, outbox=outbox, grasps=grasps, grasp_timeout_s=grasp_timeout_s,
+    cycle = PickCycle(workcell=workcell, outbox=outbox, grasps=grasps, config=ArmConfig(grasp_timeout_s=grasp_timeout_s),
                       log=logging.getLogger("test.cycle"))
     return cycle, workcell, grasps
 

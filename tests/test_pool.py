@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import time
 from contextlib import ExitStack, contextmanager
 
 import pytest
@@ -100,11 +101,12 @@ def pool_of(settings, count: int, *, capacity: int = 1, delay_s: float = 0.3):
         yield agents
 
 
-def wait_members(session, count: int) -> None:
+def wait_members(session, count: int, *, timeout_s: float = 60.0) -> None:
+    """Until ``count`` reasoners' pool tokens are up (processes start slowly on a loaded machine)."""
     tokens = Inbox(session, KEYS.pool_member("*"), liveliness=True)
-    seen = set()
+    deadline, seen = time.monotonic() + timeout_s, set()
     while len(seen) < count:
-        seen.add(tokens.get(timeout_s=10)[0])
+        seen.add(tokens.get(timeout_s=max(0.01, deadline - time.monotonic()))[0])
     tokens.close()
 
 
@@ -139,8 +141,12 @@ def test_query_answers_one_latest_grasp_per_camera_across_the_pool(client_settin
         for i in range(4):  # one after the other: both reasoners serve camera a in turn
             put(client_session, KEYS.request("a"), request_msg(f"q{i}", camera="a"))
             grasps.wait_for(lambda k, g, _, i=i: g.request_id == f"q{i}", timeout_s=20)
-        replies = [codec.decode(r.ok.payload.to_bytes(), Grasp)
-                   for r in client_session.get(KEYS.grasp_all(), timeout=5) if r.ok is not None]
+        deadline = time.monotonic() + 5.0
+        while True:  # the reasoner that served q2 drops its answer once q3's grasp has reached it too
+            replies = [codec.decode(r.ok.payload.to_bytes(), Grasp)
+                       for r in client_session.get(KEYS.grasp_all(), timeout=5) if r.ok is not None]
+            if len(replies) == 1 or time.monotonic() > deadline:
+                break
         served = [a.served for a in agents]
     assert [g.request_id for g in replies] == ["q3"]
     assert sum(served) == 4
@@ -167,3 +173,61 @@ def test_the_arm_asks_again_when_the_reasoner_serving_its_pick_goes(client_setti
     assert (first.attempt, again.attempt) == (0, 1) and again.request_id == "p1"
     assert again.deadline_wall_ns == first.deadline_wall_ns and again.not_before_ns == first.not_before_ns
     assert result.status == "succeeded", result.reason
+
+
+def test_pool_status_lists_each_reasoner_with_its_load(client_settings, client_session, zenoh_router):
+    import json
+    import subprocess
+    import sys
+
+    from tests.helpers.processes import REPO, agent_env
+
+    def status(*flags):
+        return subprocess.run([sys.executable, "-m", "shared.cli", "pool", "status", "--mode", "client",
+                               "--connect", zenoh_router.endpoint, *flags], capture_output=True, text=True,
+                              cwd=REPO, env=agent_env(), timeout=60)
+
+    empty = status()
+    with pool_of(client_settings, 2, capacity=3, delay_s=0.0):
+        wait_members(client_session, 2)
+        table, as_json = status(), status("--json")
+    assert empty.returncode == 1 and "no reasoner" in empty.stdout
+    assert table.returncode == 0, table.stderr
+    assert "2 reasoners up; 0 of 6 slots in flight" in table.stdout
+    rows = [json.loads(line) for line in as_json.stdout.splitlines()]
+    assert [(r["reasoner"], r["status"]["capacity"], r["status"]["served"]) for r in rows] == [("r0", 3, 0), ("r1", 3, 0)]
+
+
+# --------------------------------------------------------------------------- several cells on one bus
+
+
+def test_each_cell_has_its_own_world_arm_and_camera_and_one_keeps_the_plain_names():
+    from shared.clients.demo import WorkcellOptions
+    from shared.clients.site import site_specs, workcell_names
+
+    specs = site_specs(WorkcellOptions(), cells=3, reasoners=2, capacity=4)
+    argv = {s.name: s.argv for s in specs}
+    assert sorted(argv) == ["arm-cell0", "arm-cell1", "arm-cell2", "camera-cell0", "camera-cell1", "camera-cell2",
+                            "reasoner0", "reasoner1"]
+    assert argv["arm-cell1"][:5] == ["arm", "--world", "cell1", "--arm", "panda1"]
+    assert argv["arm-cell1"][argv["arm-cell1"].index("--camera-prefix") + 1] == "cell1-"
+    camera = argv["camera-cell2"]
+    assert camera[camera.index("--world") + 1] == "cell2" and camera[camera.index("--name") + 1] == "cell2-overhead"
+    reasoner = argv["reasoner1"]
+    assert reasoner[reasoner.index("--cameras") + 1] == "cell0-overhead,cell1-overhead,cell2-overhead"
+    assert reasoner[reasoner.index("--capacity") + 1] == "4" and reasoner[-2:] == ["--ident", "reasoner1"]
+    assert {s.ident for s in specs if s.role != "reasoner"} == {"panda0", "panda1", "panda2", "cell0-overhead",
+                                                                "cell1-overhead", "cell2-overhead"}
+    assert workcell_names(0, 1).camera == "overhead" and [s.name for s in site_specs(WorkcellOptions())] == \
+        ["arm", "camera", "reasoner"]
+
+
+def test_the_arm_maps_bus_camera_names_to_its_scene_cameras():
+    from arm_agent.agent import ArmConfig
+
+    config = ArmConfig(camera_prefix="cell2-")
+    assert config.scene_camera("cell2-overhead") == config.scene_camera("overhead") == "overhead"
+    assert config.bus_camera("overhead") == config.bus_camera("cell2-overhead") == "cell2-overhead"
+    assert ArmConfig().bus_camera("hand") == "hand"
+    with pytest.raises(ConfigError, match="camera-prefix"):
+        ArmConfig(camera_prefix="a/b")
