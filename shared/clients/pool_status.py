@@ -15,6 +15,7 @@ import threading
 from dataclasses import asdict
 
 from shared import codec
+from shared.cli_parser import CliParser
 from shared.errors import OracleGraspError
 from shared.keys import Keys
 from shared.pool_messages import ReasonerStatus
@@ -24,8 +25,8 @@ PROG = "oracle-grasp pool"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="The pool of reasoners on the bus.",
-                                epilog="example: oracle-grasp pool status --mode client --connect tcp/ROUTER:7447")
+    p = CliParser(prog=PROG, description="The pool of reasoners on the bus.",
+                  epilog="example: oracle-grasp pool status --mode client --connect tcp/ROUTER:7447")
     p.add_argument("action", choices=["status"], help="status: each reasoner, its capacity, in flight, served")
     p.add_argument("--timeout", type=float, default=3.0, metavar="S", help="seconds to wait for answers (default 3)")
     p.add_argument("--json", action="store_true", help="one JSON object per reasoner, one per line")
