@@ -32,7 +32,6 @@ import cv2
 import numpy as np
 import zenoh
 
-from reasoner_agent.frames import DEFAULT_RING, MAX_CAMERAS, MAX_RING, FrameStore
 from reasoner_agent.grasp_wire import failed_grasp
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.result import GraspResult
@@ -43,6 +42,7 @@ from reasoner_agent.pool import PoolConfig, PoolMember
 from reasoner_agent.prompts import Prompts, load_prompts
 from reasoner_agent.reasoning import Method, Outcome, reason_on_frame
 from reasoner_agent.requests import Pending, RequestQueue
+from reasoner_agent.rings import DEFAULT_RING, MAX_KEYS, MAX_RING, FrameStore
 from reasoner_agent.scene_hints import SceneHints
 from shared import codec
 from shared.bounded import BoundedDict
@@ -124,10 +124,10 @@ class ReasonerAgent:
         self.served = 0
         self.stopped_early = 0  # grasps whose run stopped early (the paper reports 89 %)
         self.requests = RequestQueue(max_pending=self.config.max_pending, log=rt.log)
-        self._latest: BoundedDict[str, tuple[str, bytes]] = BoundedDict(max_keys=MAX_CAMERAS)  # camera -> (key, Grasp)
+        self._latest: BoundedDict[str, tuple[str, bytes]] = BoundedDict(max_keys=MAX_KEYS)  # camera -> (key, Grasp)
         self._latest_lock = threading.Lock()
         self._seq = 0
-        self._seen: BoundedDict[str, int] = BoundedDict(max_keys=MAX_CAMERAS)
+        self._seen: BoundedDict[str, int] = BoundedDict(max_keys=MAX_KEYS)
         self._count_lock = threading.Lock()  # seq, served, in flight, seen: shared by the workers
         self._in_flight: dict[int, str] = {}  # worker thread id -> request id
         self._workers: list[threading.Thread] = []

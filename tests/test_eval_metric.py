@@ -16,9 +16,9 @@ import pytest
 from arm_agent.truth import camera_frame
 from arm_agent.world import World
 from shared.annotations import PixelAnnotation, SceneHint, project_annotations
-from shared.projection import pixel_to_camera
 from shared.clients.metrics import grasp_errors, json_safe
 from shared.messages import Intrinsics
+from shared.projection import pixel_to_camera
 
 K = Intrinsics(fx=600.0, fy=600.0, cx=320.0, cy=240.0)
 

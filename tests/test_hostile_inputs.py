@@ -16,7 +16,7 @@ import threading
 import msgpack
 import pytest
 
-from reasoner_agent.frames import MAX_CAMERAS, FrameStore
+from reasoner_agent.rings import MAX_KEYS, FrameStore
 from shared import codec
 from shared.errors import SchemaError
 from shared.messages import ArmCommand, Grasp, GraspRequest, Header
@@ -63,8 +63,8 @@ def test_frame_rings_are_bounded_in_number_too() -> None:
     for i in range(300):
         store.put(small_frame(f"cam{i}"))
     stats = store.stats()
-    assert len(stats.cameras) == MAX_CAMERAS and stats.held <= 2 * MAX_CAMERAS
-    assert "cam299" in stats.cameras and "cam0" not in stats.cameras
+    assert len(stats.keys) == MAX_KEYS and stats.held <= 2 * MAX_KEYS
+    assert "cam299" in stats.keys and "cam0" not in stats.keys
 
 
 class _StuckWriter:

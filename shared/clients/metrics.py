@@ -24,8 +24,8 @@ from typing import Sequence
 import numpy as np
 
 from shared.annotations import SceneHint
-from shared.projection import pixel_to_camera
 from shared.messages import Intrinsics
+from shared.projection import pixel_to_camera
 
 
 def axis_error_deg(a_rad: float, b_rad: float) -> float:
