@@ -135,7 +135,7 @@ class PickCycle:
         return self.outbox.result(request_id, PickStatus.STOPPED, reason)
 
     def publish_refused(self, request_id: str, reason: str) -> PickResult:
-        return self._publish(request_id, "refused", reason)
+        return self.outbox.result(request_id, PickStatus.REFUSED, reason)
 
     def publish_error(self, request_id: str, reason: str) -> PickResult:
         self.outbox.state(ArmMode.ERROR, force=True)

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from arm_agent.agent import ArmAgent, ArmConfig
+from arm_agent.trust import TrustConfig
 from arm_agent.limits import ArmLimits
 from arm_agent.pick_plan import PickConfig
 from arm_agent.planner import Planner
@@ -91,12 +92,14 @@ class BusReasoner:
 def make_agent(settings, *, prepare=None, **workcell_changes) -> tuple[AgentRuntime, ArmAgent]:
     """An agent on its own session; ``prepare(cell)`` may alter the cell before the agent starts."""
     timeout = workcell_changes.pop("grasp_timeout_s", 5.0)
+    trust = workcell_changes.pop("trust", TrustConfig())
     workcell_config = WorkcellConfig(object_name="cardboard box", seed=3, realtime=0, **workcell_changes)
     workcell = Workcell(workcell_config)
     if prepare is not None:
         prepare(workcell)
     rt = AgentRuntime(role="arm", ident=ARM, settings=settings).__enter__()
-    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, workcell=workcell_config, grasp_timeout_s=timeout), workcell=workcell)
+    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, workcell=workcell_config, grasp_timeout_s=timeout, trust=trust),
+                     workcell=workcell)
     agent.start()
     return rt, agent
 
@@ -476,3 +479,33 @@ def test_a_fatal_sim_error_is_kept_for_a_non_zero_exit(client_settings, client_s
         agent.cycle.idle_tick = broken
         assert agent.rt.stop.wait(10)
         assert isinstance(agent.failed, RuntimeError)
+
+
+def test_an_arm_that_trusts_keys_moves_only_on_their_signatures(client_settings, client_session, tmp_path) -> None:
+    from shared.signing import Signer, load_signer, make_key_pair, sign
+
+    make_key_pair("operator", tmp_path)
+    make_key_pair("reasoner", tmp_path)
+    trust = TrustConfig(command_keys=(str(tmp_path / "operator.pub"),), grasp_keys=(str(tmp_path / "reasoner.pub"),),
+                        allow_unsigned=False)
+    operator, reasoner_key, forger = load_signer(tmp_path / "operator.key"), load_signer(tmp_path / "reasoner.key"), \
+        Signer.generate()
+
+    def signed_command(name: str, signer, **fields) -> None:
+        msg = sign(ArmCommand(header=Header.now(), command=name, **fields), signer)
+        client_session.put(KEYS.arm_command(ARM), codec.encode(msg), encoding=codec.zenoh_encoding(msg))
+
+    with agent_bus(client_settings, client_session, trust=trust) as (agent, reasoner, results, _states, trajectories):
+        command(client_session, "pick", request_id="unsigned", camera=CAMERA)
+        assert result_for(results, "unsigned").reason.startswith("signature: unsigned")
+        signed_command("pick", forger, request_id="forged", camera=CAMERA)
+        assert "not trusted" in result_for(results, "forged").reason
+        signed_command("pick", operator, request_id="signed", camera=CAMERA)
+        _, request, _ = reasoner.requests.get(timeout_s=30)
+        real = reasoner.grasp_for(request)
+        put_grasp(client_session, real)  # unsigned: dropped, never executed
+        put_grasp(client_session, sign(real, forger))  # a forged signature: dropped too
+        put_grasp(client_session, sign(real, reasoner_key))
+        assert result_for(results, "signed").status == "succeeded"
+        assert agent.refused.total() >= 4
+
