@@ -136,7 +136,7 @@ def _one(recording: Recording, job: Job, frame: RgbdFrame | None, scene: WorldSn
 
 
 def _with_annotations(jpeg: bytes, scene: WorldSnapshot | None, grasp: Grasp) -> bytes:
-    """The overlay with the scene's ground-truth grasps in red, as the eval's figure sheet draws them."""
+    """The overlay with the scene's ground-truth grasps drawn on it, as the eval's figure sheet draws them."""
     if scene is None:
         return jpeg
     try:
