@@ -65,8 +65,10 @@ def test_replayed_frames_and_requests_give_the_recorded_grasps(zenoh_router, cli
     live, offline = tmp_path / "live.mcap", tmp_path / "offline.mcap"
     with open_session(client_settings) as recorder_session, open_session(client_settings) as other:
         with reasoner(zenoh_router.endpoint):
-            # Frames, requests and the two grasps the reasoner answers with.
-            record_while(recorder_session, live, len(traffic) + 2, lambda: publish(other, traffic))
+            # Frames, requests and the two grasps the reasoner answers with (not the pool's bids and claims,
+            # which would count towards the messages waited for).
+            record_while(recorder_session, live, len(traffic) + 2, lambda: publish(other, traffic),
+                         keys=("oracle/camera/**", "oracle/request/**", "oracle/grasp/**"))
         deadlines_passed(traffic)
         with reasoner(zenoh_router.endpoint):
             record_while(recorder_session, offline, 2, lambda: Replayer(
