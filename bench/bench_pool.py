@@ -33,6 +33,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from shared.clients.launcher import AgentSpec, ProcessGroup  # noqa: E402
+from shared.clients.client import StepTimeout  # noqa: E402
 from shared.clients.synthetic import SyntheticWorkcell  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.messages import Grasp  # noqa: E402
@@ -77,8 +78,12 @@ def drive(cells: list[SyntheticWorkcell], *, duration_s: float, warmup: int) -> 
     failed = [0]
 
     def run(cell: SyntheticWorkcell) -> None:
-        for _ in range(warmup):
-            cell.ask(timeout_s=120)
+        try:
+            for _ in range(warmup):
+                cell.ask(timeout_s=120)
+        except StepTimeout:
+            warm.abort()  # the run is void: say so instead of waiting for ever
+            raise
         warm.wait()  # all together: the measured phase opens with a burst
         while not stop.is_set():
             answer = cell.ask(timeout_s=120)

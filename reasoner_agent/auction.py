@@ -5,11 +5,13 @@ every reasoner collects every bid, and each settles the attempt with the same
 rule over the same bids, so they agree on one winner without a broker:
 
 1. a reasoner that already serves the request (an earlier attempt) keeps it;
-2. else the lowest load wins: what it had in flight when it bid, plus the
+2. a member that joined within the last window wins only when no older member
+   bid (the others may not have known it when they settled);
+3. else the lowest load wins: what it had in flight when it bid, plus the
    earlier attempts (in the canonical order: request wall time, then key) it
    had bid on without knowing their outcome and that it won, over its
    capacity; so a burst of requests spreads as if they came one by one;
-3. ties go to a hash of the attempt and the reasoner (the same everywhere).
+4. ties go to a hash of the attempt and the reasoner (the same everywhere).
 
 An attempt is settled once every member known when it opened has bid, or
 ``window_s`` after it opened (a member that stopped answering cannot hold the
@@ -111,11 +113,11 @@ class AuctionBook:
             return None
         return min(bids, key=lambda b: self._score(att, b)).reasoner
 
-    def _score(self, att: Attempt, bid: PoolBid) -> tuple[int, float, int]:
+    def _score(self, att: Attempt, bid: PoolBid) -> tuple[int, int, float, int]:
         won_earlier = 0
         for dep in bid.pending:
             done = self.settled.get(dep)
             won_earlier += int(done is not None and done.winner == bid.reasoner and done.order < att.order)
         load = (bid.in_flight + won_earlier) / bid.capacity
-        return (0 if bid.serving else 1, load, zlib.crc32(f"{att.key}/{bid.reasoner}".encode()))
+        return (0 if bid.serving else 1, int(bid.joining), load, zlib.crc32(f"{att.key}/{bid.reasoner}".encode()))
 

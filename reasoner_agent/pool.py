@@ -70,7 +70,7 @@ class PoolMember:
         self._attempts: dict[str, int] = {}  # request id -> latest attempt won, while served here
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
-        self._abstain_until_s = 0.0
+        self._joining_until_s = 0.0
 
     def start(self) -> None:
         rt, keys = self.rt, self.rt.keys
@@ -84,7 +84,7 @@ class PoolMember:
         rt.declare(rt.session.declare_queryable(keys.pool_status(self.ident), self._on_status_query))
         # The token before the first bid, on the same session: the others know a member before its bids.
         rt.declare(live.declare_token(keys.pool_member(self.ident)))
-        self._abstain_until_s = time.monotonic() + self.config.window_s
+        self._joining_until_s = time.monotonic() + self.config.window_s
         self._thread = threading.Thread(target=self._run, name="reasoner-pool", daemon=True)
         self._thread.start()
 
@@ -153,15 +153,13 @@ class PoolMember:
         key = attempt_key(req.request_id, req.attempt)
         if key in self._requests or key in self.book.settled:
             return  # the same attempt put twice: settled once
-        if len(self.members) > 1 and time.monotonic() < self._abstain_until_s:
-            # Just joined: the others may have settled this attempt before they knew us. Sitting it out keeps
-            # every member's view of it the same.
-            return
         self._requests[key] = (req, received_wall_ns)
         bid = PoolBid(header=Header.now(), request_id=req.request_id, attempt=req.attempt,
                       request_wall_ns=req.header.wall_ns, camera=req.camera, reasoner=self.ident,
                       capacity=self.config.capacity, in_flight=self._load(), pending=self.book.pending_of(self.ident),
                       serving=self.serving(req.request_id),
+                      # Just joined: the others may settle this attempt before they know us; we yield to them.
+                      joining=time.monotonic() < self._joining_until_s,
                       declined=self.rt.stop.is_set() or not self._serves(req.camera))
         self.book.add_bid(bid, members=self.members, now_s=time.monotonic())
         self.bids += 1

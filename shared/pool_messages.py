@@ -30,7 +30,8 @@ class PoolBid:
     outcome it did not know yet (so that a burst of requests is spread as if
     they came one by one); ``serving``: it already serves this request (an
     earlier attempt), so it keeps it; ``declined``: it does not serve this
-    camera (or is stopping) and never wins."""
+    camera (or is stopping) and never wins; ``joining``: it joined less than a
+    settle window ago (others may settle without its bid), so it wins only where no older member bid."""
 
     SCHEMA = "oracle.PoolBid"
     VERSION = 1
@@ -45,6 +46,7 @@ class PoolBid:
     in_flight: int = 0
     pending: list[str] = field(default_factory=list)
     serving: bool = False
+    joining: bool = False
     declined: bool = False
 
     def __post_init__(self) -> None:

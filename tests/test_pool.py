@@ -23,10 +23,10 @@ from tests.test_reasoner_agent import HANDLE, KEYS, deliver_frame, frame_msg, pu
 
 
 def bid(request_id: str, reasoner: str, *, wall: int = 1, in_flight: int = 0, capacity: int = 1, pending=(),
-        serving: bool = False, declined: bool = False, attempt: int = 0) -> PoolBid:
+        serving: bool = False, declined: bool = False, attempt: int = 0, joining: bool = False) -> PoolBid:
     return PoolBid(header=Header(), request_id=request_id, attempt=attempt, request_wall_ns=wall, camera="c",
                    reasoner=reasoner, capacity=capacity, in_flight=in_flight, pending=list(pending),
-                   serving=serving, declined=declined)
+                   serving=serving, declined=declined, joining=joining)
 
 
 # --------------------------------------------------------------------------- the rule, without Zenoh
@@ -80,6 +80,19 @@ def test_the_reasoner_serving_a_request_keeps_it_and_declined_bids_never_win():
     assert book.settle(0.1) == []
 
 
+def test_a_member_that_just_joined_yields_to_older_ones_and_serves_when_alone():
+    old_view = AuctionBook(window_s=1.0)  # the older member settles before it knows the joiner
+    old_view.add_bid(bid("r", "old", in_flight=3), members={"old"}, now_s=0.0)
+    joiner_view = AuctionBook(window_s=1.0)
+    for b in (bid("r", "old", in_flight=3), bid("r", "new", joining=True)):
+        joiner_view.add_bid(b, members={"old", "new"}, now_s=0.0)
+    assert old_view.settle(0.0) == joiner_view.settle(0.0) == [(attempt_key("r", 0), "old")]
+    together = AuctionBook(window_s=1.0)  # both just started: one of them still serves
+    for b in (bid("s", "a", joining=True), bid("s", "b", joining=True)):
+        together.add_bid(b, members={"a", "b"}, now_s=0.0)
+    assert [w for _, w in together.settle(0.0)] in (["a"], ["b"])
+
+
 def test_pool_config_is_validated():
     with pytest.raises(ConfigError, match="capacity"):
         PoolConfig(capacity=0)
@@ -130,6 +143,19 @@ def test_each_request_is_served_once_and_the_load_is_shared(client_settings, cli
     assert sorted(g.request_id for g in got) == ["b0", "b1", "b2", "b3"] and all(g.status == "ok" for g in got)
     assert collections.Counter(c.reasoner for c in claimed) == {"r0": 2, "r1": 2}
     assert sorted((s.reasoner, s.served, s.won, s.bids) for s in statuses) == [("r0", 2, 2, 4), ("r1", 2, 2, 4)]
+
+
+def test_requests_right_after_the_pool_starts_are_served(client_settings, client_session):
+    """Two reasoners start together and are asked at once, inside their first settle window."""
+    grasps = Inbox(client_session, KEYS.grasp("*"), Grasp)
+    with pool_of(client_settings, 2, delay_s=0.0) as agents:
+        for agent in agents:
+            agent.frames.put(frame_msg(camera="a"))  # no bus round trip: the requests go out at once
+        for i in range(4):
+            put(client_session, KEYS.request("a"), request_msg(f"s{i}", camera="a"))
+        got = {grasps.wait_for(lambda k, g, _: g.request_id.startswith("s"), timeout_s=20)[1].request_id
+               for _ in range(4)}
+    assert got == {"s0", "s1", "s2", "s3"}
 
 
 def test_query_answers_one_latest_grasp_per_camera_across_the_pool(client_settings, client_session):
