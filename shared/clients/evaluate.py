@@ -176,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
                 AgentRuntime(role="eval", settings=group.settings, handle_signals=False) as rt:
             client = WorkcellClient(rt, watchdog=group.check)
             client.latest_state(timeout_s=60)
+            client.wait_camera_frame()
             progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
             for i, obj in enumerate(objects):
                 index = library.index(obj) if obj in library else i
