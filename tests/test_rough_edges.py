@@ -11,8 +11,8 @@ import threading
 
 import pytest
 
-from shared.clients.launcher import free_port
 from shared.cli import COMMANDS, main as cli_main
+from shared.clients.launcher import free_port
 from shared.errors import ConfigError
 from shared.session import ZenohSettings
 from tests.helpers.processes import REPO, agent_env
