@@ -4,7 +4,8 @@ A scripted oracle answers at once (it aims every pick at a point on a
 tilted part), so what is timed is ORACLE-Grasp itself: views (warps and
 labelled grids), aggregation, orientation refinement, depth refinement.
 ``method`` = total − oracle_wait, per grasp; printed beside the 30 ms target,
-for both schedules, with and without depth.
+for both schedules, with and without depth, for the paper's method and the
+refined one (whose target is also ≤ 1.2 × the paper's, measured in the same run).
 
     .venv/bin/python bench/bench_method.py [--runs 50]
 """
@@ -29,6 +30,7 @@ from reasoner_agent.oracles.fakes.scripted import ScriptedOracle  # noqa: E402
 from shared.messages import Intrinsics  # noqa: E402
 
 TARGET_MS = 30.0
+RATIO_TARGET = 1.2  # the refined method's time over the paper's
 K = Intrinsics(fx=600.0, fy=600.0, cx=319.5, cy=239.5)
 
 
@@ -44,9 +46,9 @@ def scene() -> tuple[np.ndarray, np.ndarray, ScriptedOracle]:
     return rgb, depth, ScriptedOracle.aiming_at(points)
 
 
-def measure(runs: int, *, schedule: str, with_depth: bool) -> dict[str, float]:
+def measure(runs: int, *, schedule: str, with_depth: bool, method: str = "paper") -> dict[str, float]:
     rgb, depth, oracle = scene()
-    config = MethodConfig(schedule=schedule)
+    config = MethodConfig(schedule=schedule, method=method)
     kwargs = dict(depth=depth, intrinsics=K) if with_depth else {}
     predict_grasp(rgb, oracle=oracle, config=config, **kwargs)  # warm: label layers cached
     samples = {"method": [], "views": [], "aggregate": [], "refine": [], "queries": []}
@@ -72,13 +74,19 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     print(f"ORACLE-Grasp method time per grasp at 640x480, oracle waits excluded (median of {args.runs})")
     print(f"cold first grasp (grid labels not yet cached): {cold_ms():7.2f} ms")
-    print(f"{'case':<28}{'method ms':>10}{'target ms':>10}{'views':>8}{'aggr':>8}{'refine':>8}{'picks':>7}")
+    print(f"{'case':<38}{'method ms':>10}{'target ms':>10}{'views':>8}{'aggr':>8}{'refine':>8}{'picks':>7}"
+          f"{'/ paper':>9}")
     for schedule in ("concurrent", "sequential"):
         for with_depth in (True, False):
-            m = measure(args.runs, schedule=schedule, with_depth=with_depth)
-            name = f"{schedule}, {'RGB-D' if with_depth else 'RGB only'}"
-            print(f"{name:<28}{m['method']:>10.2f}{TARGET_MS:>10.1f}{m['views']:>8.2f}{m['aggregate']:>8.2f}"
-                  f"{m['refine']:>8.2f}{m['queries']:>7.0f}")
+            paper = None
+            for method in ("paper", "refined"):
+                m = measure(args.runs, schedule=schedule, with_depth=with_depth, method=method)
+                paper = paper or m["method"]
+                ratio = f"{m['method'] / paper:>8.2f}x" if method == "refined" else f"{'':>9}"
+                name = f"{method}, {schedule}, {'RGB-D' if with_depth else 'RGB only'}"
+                print(f"{name:<38}{m['method']:>10.2f}{TARGET_MS:>10.1f}{m['views']:>8.2f}{m['aggregate']:>8.2f}"
+                      f"{m['refine']:>8.2f}{m['queries']:>7.0f}{ratio}")
+    print(f"targets: refined <= {TARGET_MS:.0f} ms and <= {RATIO_TARGET}x the paper's, same run")
     return 0
 
 

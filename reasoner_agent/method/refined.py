@@ -28,7 +28,7 @@ import numpy as np
 
 from reasoner_agent.method import depth as depth_refinement
 from reasoner_agent.method.config import MethodConfig
-from reasoner_agent.method.surface import Surface, SurfaceSettings, on_part, run_along, surface_at, top_axis
+from reasoner_agent.method.surface import Surface, SurfaceSettings, run_along, surface_at, top_axis
 from shared.projection import wrap_half_turn
 
 
@@ -55,8 +55,6 @@ def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, fo
     z_p = depth_refinement.depth_at(depth, pixel, search_px=config.hole_search_px) or 0.0
     if "depth_on_part" in refinements:
         at, note = pixel, ""
-        if not on_part(depth, pixel, focal_px=focal_px, settings=settings):
-            note = "the point showed no part: moved to the nearest part pixel"
     else:
         out = depth_refinement.refine(depth, pixel, focal_px=focal_px, r_ee_m=config.r_ee_m,
                                       samples=config.depth_samples, mode=config.depth_mode, tie_m=config.depth_tie_m,
@@ -66,7 +64,9 @@ def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, fo
     if surface is None:  # no part in sight: the paper's point, as the picks gave it
         return Placed(pixel=at, angle_rad=angle_rad, depth_m=z_p, z_p_m=z_p, note=note,
                       guess="the depth map shows no part near the picks' point: it stays as the picks gave it")
-    at = surface.point if "depth_on_part" in refinements else at
+    if "depth_on_part" in refinements:
+        at = surface.point
+        note = "the point showed no part: moved to the nearest part pixel" if surface.moved else ""
     if "surface_axis" in refinements:
         axis = top_axis(surface, radius_m=settings.axis_radius_m)
         angle_rad = angle_rad if axis is None else axis

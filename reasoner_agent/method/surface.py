@@ -54,6 +54,7 @@ class Surface:
     top: np.ndarray  # bool: the top surface connected to the point
     reach: np.ndarray  # bool: between the fingers when they close at the point
     point: tuple[float, float]  # the point the masks are about (on the part)
+    moved: bool  # the pixel asked about showed no part: ``point`` is the nearest part pixel
     depth_m: float  # its depth
     table_m: float
     px_per_m: float  # at the point's depth
@@ -78,19 +79,12 @@ def part_mask(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSet
     valid = valid_mask(win)
     if valid.sum() < 16:
         return None
-    table = float(np.percentile(win[valid], TABLE_PERCENTILE))
+    values = win[valid]
+    k = int(TABLE_PERCENTILE / 100.0 * (values.size - 1))
+    table = float(np.partition(values, k)[k])  # the percentile, without sorting the window
     with np.errstate(invalid="ignore"):
         part = valid & (win < table - settings.min_height_m)
     return win, origin, part, table
-
-
-def on_part(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSettings) -> bool:
-    """True when ``pixel`` shows a part (nearer than the table by ``min_height_m``)."""
-    found = part_mask(depth, pixel, focal_px=focal_px, settings=settings)
-    if found is None:
-        return False
-    _, (u0, v0), part, _ = found
-    return bool(part[int(round(pixel[1])) - v0, int(round(pixel[0])) - u0])
 
 
 def surface_at(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSettings) -> Surface | None:
@@ -103,7 +97,8 @@ def surface_at(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSe
     if not part.any():
         return None
     iu, iv = int(round(pixel[0])) - u0, int(round(pixel[1])) - v0
-    if not part[iv, iu]:  # the nearest part pixel
+    moved = not part[iv, iu]
+    if moved:  # the nearest part pixel
         rows, cols = np.nonzero(part)
         k = int(np.argmin((cols - iu) ** 2 + (rows - iv) ** 2))
         iu, iv = int(cols[k]), int(rows[k])
@@ -114,20 +109,24 @@ def surface_at(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSe
     _, labels = cv2.connectedComponents(band.astype(np.uint8), connectivity=8)
     top = labels == labels[iv, iu]
     return Surface(origin=(u0, v0), depth=win, part=part, top=top, reach=reach, point=(float(u0 + iu), float(v0 + iv)),
-                   depth_m=z, table_m=table, px_per_m=focal_px / z)
+                   moved=moved, depth_m=z, table_m=table, px_per_m=focal_px / z)
 
 
 def top_axis(surface: Surface, *, radius_m: float) -> float | None:
     """The principal axis (rad, [−π/2, π/2)) of the top surface within
     ``radius_m`` of the point; None when it is about as wide as long."""
-    rows, cols = np.nonzero(surface.top)
-    du = cols + surface.origin[0] - surface.point[0]
-    dv = rows + surface.origin[1] - surface.point[1]
-    near = du**2 + dv**2 <= (radius_m * surface.px_per_m) ** 2
+    r = int(radius_m * surface.px_per_m) + 1
+    cu, cv = int(round(surface.point[0])) - surface.origin[0], int(round(surface.point[1])) - surface.origin[1]
+    v0, u0 = max(cv - r, 0), max(cu - r, 0)
+    rows, cols = np.nonzero(surface.top[v0:cv + r + 1, u0:cu + r + 1])
+    du = (cols + u0 - cu).astype(np.float64)
+    dv = (rows + v0 - cv).astype(np.float64)
+    near = du**2 + dv**2 <= r * r
     if near.sum() < 8:
         return None
-    pts = np.stack([du[near], dv[near]], axis=1).astype(np.float64)
-    values, vectors = np.linalg.eigh(np.cov(pts.T))
+    du, dv = du[near] - du[near].mean(), dv[near] - dv[near].mean()
+    cov = np.array([[du @ du, du @ dv], [du @ dv, dv @ dv]])
+    values, vectors = np.linalg.eigh(cov)
     if values[1] < ISOTROPY_RATIO * max(values[0], 1e-9):
         return None
     vx, vy = vectors[:, 1]
@@ -138,23 +137,18 @@ def top_axis(surface: Surface, *, radius_m: float) -> float | None:
 def run_along(mask: np.ndarray, origin: tuple[int, int], point, angle_rad: float) -> tuple[float, float]:
     """(t_lo, t_hi) in pixels: the stretch of ``mask`` through ``point`` along
     direction ``angle_rad`` (t_lo ≤ 0 ≤ t_hi), holes up to RUN_GAP_PX bridged."""
-    d = np.array([math.cos(angle_rad), math.sin(angle_rad)])
     h, w = mask.shape
-    limit = float(h + w)
+    t = np.arange(1, h + w, dtype=np.float64)
     ends = []
-    for sign in (-1.0, 1.0):
-        t, last, gap = 0.0, 0.0, 0
-        while abs(t) < limit:
-            t += sign
-            u = int(round(point[0] + t * d[0])) - origin[0]
-            v = int(round(point[1] + t * d[1])) - origin[1]
-            if not (0 <= u < w and 0 <= v < h):
-                break
-            if mask[v, u]:
-                last, gap = t, 0
-            else:
-                gap += 1
-                if gap > RUN_GAP_PX:
-                    break
-        ends.append(last)
+    for d in (-t, t):  # the samples one pixel apart on either side of the point
+        u = np.rint(point[0] + d * math.cos(angle_rad)).astype(np.int64) - origin[0]
+        v = np.rint(point[1] + d * math.sin(angle_rad)).astype(np.int64) - origin[1]
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        n = int(np.argmin(inside)) if not inside.all() else len(t)  # samples up to the window's edge
+        hits = mask[v[:n], u[:n]]
+        # The run ends before the first stretch of more than RUN_GAP_PX misses.
+        misses = np.convolve(~hits, np.ones(RUN_GAP_PX + 1, int), "valid") == RUN_GAP_PX + 1
+        stop = int(np.argmax(misses)) if misses.any() else n
+        on = np.flatnonzero(hits[:stop])
+        ends.append(float(d[on[-1]]) if on.size else 0.0)
     return ends[0], ends[1]
