@@ -1,8 +1,9 @@
 """``oracle-grasp predict``: ORACLE-Grasp on image files, no bus.
 
-Exit status: 0 a grasp; 1 no grasp (every pick skipped; the JSON still
-comes out with ``--json``); 2 bad input or options; 3 the oracle could not
-answer (server unreachable). Errors are one line on stderr.
+Exit status: 0 a grasp; 1 no grasp (status ``failed``: every pick skipped,
+or no grasp the hand can close; or ``no_object``: the oracle sees nothing to
+grasp; the JSON still comes out with ``--json``); 2 bad input or options; 3
+the oracle could not answer (server unreachable). Errors are one line on stderr.
 """
 
 from __future__ import annotations

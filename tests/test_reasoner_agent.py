@@ -169,6 +169,17 @@ def test_the_request_chooses_the_method(client_settings, client_session):
     assert got["bad"].status == "failed" and "refined" in got["bad"].error
 
 
+def test_nothing_to_grasp_is_a_no_object_grasp_on_the_wire(client_settings, client_session):
+    grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
+    oracle = ScriptedOracle.aiming_at([HANDLE], context="There is no object in this image, only an empty table.")
+    with running_agent(client_settings, oracle) as agent:
+        deliver_frame(client_session, agent, frame_msg())
+        put(client_session, KEYS.request("overhead"), request_msg("none"))
+        _, grasp, _ = grasps.wait_for(lambda k, g, _: g.request_id == "none", timeout_s=20)
+    assert grasp.status == "no_object" and "empty table" in grasp.error and grasp.queries == 0
+    assert grasp.depth_m is None and grasp.p_world is None and not oracle.calls
+
+
 def test_request_waits_for_a_fresh_frame(client_settings, client_session):
     grasps = Inbox(client_session, KEYS.grasp("overhead"), Grasp)
     with running_agent(client_settings, ScriptedOracle.aiming_at([HANDLE])) as agent:

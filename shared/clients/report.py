@@ -62,8 +62,22 @@ def tables(rows: list, *, oracle: str, wall_s: float) -> dict[str, Any]:
         "queries": asdict(mean_std([r.queries for r in full if r.status == "ok"])),
         "failed_grasps": sum(r.status != "ok" for r in rows),
         "k_sweep": k_rows,
+        "variants": _variant_rows(by, objects, variants),
         "wall_s": wall_s,
     }
+
+
+def _variant_rows(by: dict, objects: list[str], variants: list[str]) -> dict[str, Any]:
+    """Per variant: position RMSE and orientation MAE per object, as mean ± std over
+    objects (the fair metric; ``pos_centre`` the former one), and the grasps it did not give."""
+    out = {}
+    for v in sorted(variants, key=lambda name: (name != "full", name)):
+        trials = {o: by.get((o, v), []) for o in objects}
+        out[v] = {"pos": asdict(mean_std([rmse([t.pos_err_mm for t in ts]) for ts in trials.values() if ts])),
+                  "pos_centre": asdict(mean_std([rmse([t.pos_centre_mm for t in ts]) for ts in trials.values() if ts])),
+                  "ori": asdict(mean_std([mae([t.ori_err_deg for t in ts]) for ts in trials.values() if ts])),
+                  "no_grasp": sum(t.status != "ok" for ts in trials.values() for t in ts)}
+    return out
 
 
 def markdown(res: dict[str, Any]) -> str:
@@ -82,6 +96,12 @@ def markdown(res: dict[str, Any]) -> str:
         lines.append(f"| {v} | {_ms(m['NRMSE x1e2'])} | {_ms(m['MAE deg'])} |")
     lines += ["", f"Early stopping: {res['early_stop_rate'] * 100:.0f} % of full runs; runtime per grasp "
               f"{_ms(res['runtime_s'])} s; queries {_ms(res['queries'])}; failed grasps: {res['failed_grasps']}."]
+    if res.get("variants"):
+        lines += ["", "## Every variant on the same scenes (full = the pick's grasp)", "",
+                  "| Variant | position RMSE (mm) | position, to the annotation's 3-D centre (mm) | orientation MAE (°) "
+                  "| no grasp |", "|---|---|---|---|---|"]
+        for v, m in res["variants"].items():
+            lines.append(f"| {v} | {_ms(m['pos'])} | {_ms(m['pos_centre'])} | {_ms(m['ori'])} | {m['no_grasp']} |")
     if res["k_sweep"]:
         lines += ["", "## Error and runtime against K (early stopping off)", "", "| K | NRMSE (×10²) | runtime (s) |",
                   "|---|---|---|"]
