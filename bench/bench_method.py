@@ -51,9 +51,13 @@ def measure(runs: int, *, schedule: str, with_depth: bool, method: str = "paper"
     config = MethodConfig(schedule=schedule, method=method)
     kwargs = dict(depth=depth, intrinsics=K) if with_depth else {}
     predict_grasp(rgb, oracle=oracle, config=config, **kwargs)  # warm: label layers cached
-    samples = {"method": [], "views": [], "aggregate": [], "refine": [], "queries": []}
+    samples = {"method": [], "views": [], "aggregate": [], "refine": [], "queries": [], "cpu": []}
     for _ in range(runs):
+        cpu0 = time.process_time()
         result = predict_grasp(rgb, oracle=oracle, config=config, **kwargs)
+        # CPU time of the process (every thread): the scripted oracle answers at once, so this is the
+        # method's own work, and unlike wall time it holds still on a machine other jobs load.
+        samples["cpu"].append((time.process_time() - cpu0) * 1000.0)
         for key in ("method", "views", "aggregate", "refine"):
             samples[key].append(result.timings_s[key] * 1000.0)
         samples["queries"].append(result.queries)
@@ -74,18 +78,19 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     print(f"ORACLE-Grasp method time per grasp at 640x480, oracle waits excluded (median of {args.runs})")
     print(f"cold first grasp (grid labels not yet cached): {cold_ms():7.2f} ms")
-    print(f"{'case':<38}{'method ms':>10}{'target ms':>10}{'views':>8}{'aggr':>8}{'refine':>8}{'picks':>7}"
-          f"{'/ paper':>9}")
+    print(f"{'case':<38}{'method ms':>10}{'CPU ms':>8}{'target ms':>10}{'views':>8}{'aggr':>8}{'refine':>8}"
+          f"{'picks':>7}{'/ paper (wall, CPU)':>21}")
     for schedule in ("concurrent", "sequential"):
         for with_depth in (True, False):
             paper = None
             for method in ("paper", "refined"):
                 m = measure(args.runs, schedule=schedule, with_depth=with_depth, method=method)
-                paper = paper or m["method"]
-                ratio = f"{m['method'] / paper:>8.2f}x" if method == "refined" else f"{'':>9}"
+                paper = paper or m
+                ratio = (f"{m['method'] / paper['method']:>14.2f}x, {m['cpu'] / paper['cpu']:.2f}x"
+                         if method == "refined" else "")
                 name = f"{method}, {schedule}, {'RGB-D' if with_depth else 'RGB only'}"
-                print(f"{name:<38}{m['method']:>10.2f}{TARGET_MS:>10.1f}{m['views']:>8.2f}{m['aggregate']:>8.2f}"
-                      f"{m['refine']:>8.2f}{m['queries']:>7.0f}{ratio}")
+                print(f"{name:<38}{m['method']:>10.2f}{m['cpu']:>8.2f}{TARGET_MS:>10.1f}{m['views']:>8.2f}"
+                      f"{m['aggregate']:>8.2f}{m['refine']:>8.2f}{m['queries']:>7.0f}{ratio}")
     print(f"targets: refined <= {TARGET_MS:.0f} ms and <= {RATIO_TARGET}x the paper's, same run")
     return 0
 
