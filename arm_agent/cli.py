@@ -6,18 +6,19 @@ import argparse
 import sys
 
 from arm_agent.agent import ArmAgent, ArmConfig
-from arm_agent.objects import add_object_file, get_object, object_names
+from arm_agent.objects import add_object_file, get_object, object_names, reset_names
 from arm_agent.objects.files import MESH_SUFFIXES, MJCF_SUFFIXES
 from arm_agent.room import SCENES
 from arm_agent.scene import robot_mjcf_path
 from arm_agent.workcell import WorkcellConfig
-from shared.errors import ConfigError
+from shared.cli_parser import CliParser
+from shared.errors import ConfigError, Stopped
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = CliParser(
         prog="oracle-grasp arm",
         description="Own the simulated cell (Franka Panda, table, one object), publish its state, and pick "
                     "objects: on a 'pick' command the arm asks the reasoner for a grasp, checks it, plans it "
@@ -38,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="seed of the first scene (default: 0); resets take the next")
     g.add_argument("--object", default="", metavar="NAME",
                    help=f"the first scene's object (default: drawn from the seed); one of: {', '.join(object_names())}")
+    g.add_argument("--camera-prefix", default="", metavar="PREFIX",
+                   help="the scene's cameras are PREFIX+NAME on the bus, e.g. cell2- (several cells on one bus)")
     g.add_argument("--scene", choices=SCENES, default="plain",
                    help="plain: the flat laminate table and fixed lights; textured: a wood or cloth table and "
                         "lighting drawn from each scene's seed")
@@ -51,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scale of --object-mesh to metres (default: 1; 0.001 for millimetres)")
     g.add_argument("--grasp-timeout-s", type=float, default=60.0, metavar="S",
                    help="how long a pick waits for a grasp before it ends with 'timeout' (default: 60)")
+    parser.add_argument("--list-objects", action="store_true",
+                        help="print the object library, one name a line, and exit (for clients checking names)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
     return parser
 
@@ -66,7 +71,8 @@ def config_from_args(args: argparse.Namespace) -> ArmConfig:
     object_name = _first_object(args)
     workcell = WorkcellConfig(seed=args.seed, object_name=object_name, realtime=args.realtime, speed=args.speed,
                               robot_mjcf=args.robot_mjcf, room=args.scene)
-    return ArmConfig(world=args.world, arm=args.arm, workcell=workcell, grasp_timeout_s=args.grasp_timeout_s)
+    return ArmConfig(world=args.world, arm=args.arm, workcell=workcell, grasp_timeout_s=args.grasp_timeout_s,
+                     camera_prefix=args.camera_prefix)
 
 
 def _first_object(args: argparse.Namespace) -> str:
@@ -91,14 +97,19 @@ def _first_object(args: argparse.Namespace) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.list_objects:
+        print("\n".join(reset_names()))
+        return 0
     setup_logging(args.verbose)
     try:
         settings = settings_from_args(args)
         config = config_from_args(args)
         with AgentRuntime(role="arm", ident=config.arm, settings=settings) as rt:
             ArmAgent(rt, config).run()
+    except Stopped:
+        return 0  # stopped before it was up: the log says so, like any stop
     except ConfigError as exc:
-        print(f"oracle-grasp arm: {exc}", file=sys.stderr)
+        print(f"oracle-grasp arm: error: {exc}", file=sys.stderr)
         return 2
     return 0
 

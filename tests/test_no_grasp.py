@@ -14,10 +14,10 @@ from skimage import data as photos  # ships a photo of a cat and one of an astro
 
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles.base import CellAnswer, says_no_object
-from reasoner_agent.oracles.fakes.server import FakeLmmServer
-from reasoner_agent.oracles.geometric.oracle import GeometricOracle
 from reasoner_agent.oracles.chat.openai import OpenAIConfig, OpenAIOracle
 from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
+from reasoner_agent.oracles.fakes.server import FakeLmmServer
+from reasoner_agent.oracles.geometric.oracle import GeometricOracle
 from reasoner_agent.overlay import GUESS_RGB, render_overlay
 from tests.helpers.processes import REPO
 

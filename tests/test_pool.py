@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import time
 from contextlib import ExitStack, contextmanager
 
 import pytest
@@ -22,10 +23,10 @@ from tests.test_reasoner_agent import HANDLE, KEYS, deliver_frame, frame_msg, pu
 
 
 def bid(request_id: str, reasoner: str, *, wall: int = 1, in_flight: int = 0, capacity: int = 1, pending=(),
-        serving: bool = False, declined: bool = False, attempt: int = 0) -> PoolBid:
+        serving: bool = False, declined: bool = False, attempt: int = 0, joining: bool = False) -> PoolBid:
     return PoolBid(header=Header(), request_id=request_id, attempt=attempt, request_wall_ns=wall, camera="c",
                    reasoner=reasoner, capacity=capacity, in_flight=in_flight, pending=list(pending),
-                   serving=serving, declined=declined)
+                   serving=serving, declined=declined, joining=joining)
 
 
 # --------------------------------------------------------------------------- the rule, without Zenoh
@@ -79,6 +80,19 @@ def test_the_reasoner_serving_a_request_keeps_it_and_declined_bids_never_win():
     assert book.settle(0.1) == []
 
 
+def test_a_member_that_just_joined_yields_to_older_ones_and_serves_when_alone():
+    old_view = AuctionBook(window_s=1.0)  # the older member settles before it knows the joiner
+    old_view.add_bid(bid("r", "old", in_flight=3), members={"old"}, now_s=0.0)
+    joiner_view = AuctionBook(window_s=1.0)
+    for b in (bid("r", "old", in_flight=3), bid("r", "new", joining=True)):
+        joiner_view.add_bid(b, members={"old", "new"}, now_s=0.0)
+    assert old_view.settle(0.0) == joiner_view.settle(0.0) == [(attempt_key("r", 0), "old")]
+    together = AuctionBook(window_s=1.0)  # both just started: one of them still serves
+    for b in (bid("s", "a", joining=True), bid("s", "b", joining=True)):
+        together.add_bid(b, members={"a", "b"}, now_s=0.0)
+    assert [w for _, w in together.settle(0.0)] in (["a"], ["b"])
+
+
 def test_pool_config_is_validated():
     with pytest.raises(ConfigError, match="capacity"):
         PoolConfig(capacity=0)
@@ -100,11 +114,12 @@ def pool_of(settings, count: int, *, capacity: int = 1, delay_s: float = 0.3):
         yield agents
 
 
-def wait_members(session, count: int) -> None:
+def wait_members(session, count: int, *, timeout_s: float = 60.0) -> None:
+    """Until ``count`` reasoners' pool tokens are up (processes start slowly on a loaded machine)."""
     tokens = Inbox(session, KEYS.pool_member("*"), liveliness=True)
-    seen = set()
+    deadline, seen = time.monotonic() + timeout_s, set()
     while len(seen) < count:
-        seen.add(tokens.get(timeout_s=10)[0])
+        seen.add(tokens.get(timeout_s=max(0.01, deadline - time.monotonic()))[0])
     tokens.close()
 
 
@@ -130,6 +145,19 @@ def test_each_request_is_served_once_and_the_load_is_shared(client_settings, cli
     assert sorted((s.reasoner, s.served, s.won, s.bids) for s in statuses) == [("r0", 2, 2, 4), ("r1", 2, 2, 4)]
 
 
+def test_requests_right_after_the_pool_starts_are_served(client_settings, client_session):
+    """Two reasoners start together and are asked at once, inside their first settle window."""
+    grasps = Inbox(client_session, KEYS.grasp("*"), Grasp)
+    with pool_of(client_settings, 2, delay_s=0.0) as agents:
+        for agent in agents:
+            agent.frames.put(frame_msg(camera="a"))  # no bus round trip: the requests go out at once
+        for i in range(4):
+            put(client_session, KEYS.request("a"), request_msg(f"s{i}", camera="a"))
+        got = {grasps.wait_for(lambda k, g, _: g.request_id.startswith("s"), timeout_s=20)[1].request_id
+               for _ in range(4)}
+    assert got == {"s0", "s1", "s2", "s3"}
+
+
 def test_query_answers_one_latest_grasp_per_camera_across_the_pool(client_settings, client_session):
     grasps = Inbox(client_session, KEYS.grasp("*"), Grasp)
     with pool_of(client_settings, 2, delay_s=0.0) as agents:
@@ -139,8 +167,12 @@ def test_query_answers_one_latest_grasp_per_camera_across_the_pool(client_settin
         for i in range(4):  # one after the other: both reasoners serve camera a in turn
             put(client_session, KEYS.request("a"), request_msg(f"q{i}", camera="a"))
             grasps.wait_for(lambda k, g, _, i=i: g.request_id == f"q{i}", timeout_s=20)
-        replies = [codec.decode(r.ok.payload.to_bytes(), Grasp)
-                   for r in client_session.get(KEYS.grasp_all(), timeout=5) if r.ok is not None]
+        deadline = time.monotonic() + 5.0
+        while True:  # the reasoner that served q2 drops its answer once q3's grasp has reached it too
+            replies = [codec.decode(r.ok.payload.to_bytes(), Grasp)
+                       for r in client_session.get(KEYS.grasp_all(), timeout=5) if r.ok is not None]
+            if len(replies) == 1 or time.monotonic() > deadline:
+                break
         served = [a.served for a in agents]
     assert [g.request_id for g in replies] == ["q3"]
     assert sum(served) == 4
@@ -167,3 +199,61 @@ def test_the_arm_asks_again_when_the_reasoner_serving_its_pick_goes(client_setti
     assert (first.attempt, again.attempt) == (0, 1) and again.request_id == "p1"
     assert again.deadline_wall_ns == first.deadline_wall_ns and again.not_before_ns == first.not_before_ns
     assert result.status == "succeeded", result.reason
+
+
+def test_pool_status_lists_each_reasoner_with_its_load(client_settings, client_session, zenoh_router):
+    import json
+    import subprocess
+    import sys
+
+    from tests.helpers.processes import REPO, agent_env
+
+    def status(*flags):
+        return subprocess.run([sys.executable, "-m", "shared.cli", "pool", "status", "--mode", "client",
+                               "--connect", zenoh_router.endpoint, *flags], capture_output=True, text=True,
+                              cwd=REPO, env=agent_env(), timeout=60)
+
+    empty = status()
+    with pool_of(client_settings, 2, capacity=3, delay_s=0.0):
+        wait_members(client_session, 2)
+        table, as_json = status(), status("--json")
+    assert empty.returncode == 1 and "no reasoner" in empty.stdout
+    assert table.returncode == 0, table.stderr
+    assert "2 reasoners up; 0 of 6 slots in flight" in table.stdout
+    rows = [json.loads(line) for line in as_json.stdout.splitlines()]
+    assert [(r["reasoner"], r["status"]["capacity"], r["status"]["served"]) for r in rows] == [("r0", 3, 0), ("r1", 3, 0)]
+
+
+# --------------------------------------------------------------------------- several cells on one bus
+
+
+def test_each_cell_has_its_own_world_arm_and_camera_and_one_keeps_the_plain_names():
+    from shared.clients.demo import WorkcellOptions
+    from shared.clients.site import site_specs, workcell_names
+
+    specs = site_specs(WorkcellOptions(), cells=3, reasoners=2, capacity=4)
+    argv = {s.name: s.argv for s in specs}
+    assert sorted(argv) == ["arm-cell0", "arm-cell1", "arm-cell2", "camera-cell0", "camera-cell1", "camera-cell2",
+                            "reasoner0", "reasoner1"]
+    assert argv["arm-cell1"][:5] == ["arm", "--world", "cell1", "--arm", "panda1"]
+    assert argv["arm-cell1"][argv["arm-cell1"].index("--camera-prefix") + 1] == "cell1-"
+    camera = argv["camera-cell2"]
+    assert camera[camera.index("--world") + 1] == "cell2" and camera[camera.index("--name") + 1] == "cell2-overhead"
+    reasoner = argv["reasoner1"]
+    assert reasoner[reasoner.index("--cameras") + 1] == "cell0-overhead,cell1-overhead,cell2-overhead"
+    assert reasoner[reasoner.index("--capacity") + 1] == "4" and reasoner[-2:] == ["--ident", "reasoner1"]
+    assert {s.ident for s in specs if s.role != "reasoner"} == {"panda0", "panda1", "panda2", "cell0-overhead",
+                                                                "cell1-overhead", "cell2-overhead"}
+    assert workcell_names(0, 1).camera == "overhead" and [s.name for s in site_specs(WorkcellOptions())] == \
+        ["arm", "camera", "reasoner"]
+
+
+def test_the_arm_maps_bus_camera_names_to_its_scene_cameras():
+    from arm_agent.agent import ArmConfig
+
+    config = ArmConfig(camera_prefix="cell2-")
+    assert config.scene_camera("cell2-overhead") == config.scene_camera("overhead") == "overhead"
+    assert config.bus_camera("overhead") == config.bus_camera("cell2-overhead") == "cell2-overhead"
+    assert ArmConfig().bus_camera("hand") == "hand"
+    with pytest.raises(ConfigError, match="camera-prefix"):
+        ArmConfig(camera_prefix="a/b")

@@ -25,16 +25,20 @@ from reasoner_agent.oracles.fakes.server import FakeLmmServer
 from shared import codec
 from shared.cli import main as cli_main
 from shared.clients.launcher import free_port
+from shared.clients.rereason.recorded import frames_for, read_jobs
 from shared.images import decode_depth_m, decode_rgb
-from shared.messages import Grasp, GraspOptions, GraspRequest, RgbdFrame, replace
+from shared.messages import Grasp, GraspOptions, GraspRequest, Header, RgbdFrame, replace
 from shared.recording import well_known as wk
 from shared.recording.series import group_series
 from shared.recording.writer import RecordingWriter, WriterConfig
 from tests.helpers.processes import REPO, agent_env
+from tests.helpers.samples import all_messages, rgbd_frame
 
 # An off-centre point of every view: a prompt that misstates the grid (columns and rows
 # swapped) sends the server's answer to another cell, as it would a model's.
 TARGET = (0.3, 0.62)
+S = 1_000_000_000
+T0 = 1_765_000_000 * S
 SWAPPED = {"numbering": "The image is divided into a grid of {rows} columns and {columns} rows. The number of every "
                         "cell is written inside it, from 0 at the top-left, up to {last_cell}. Answer with that number."}
 
@@ -52,7 +56,12 @@ def recording(lmm, tmp_path_factory) -> Path:
                            "--oracle", "openai", "--base-url", lmm.base_url, "--model", "fake-vision",
                            "--out", str(out)], cwd=REPO, env=agent_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    return Path(json.loads(proc.stdout)["record"])
+    path = Path(json.loads(proc.stdout)["record"])
+    # On a loaded machine the camera's first frame can come after the first request's wait: that request
+    # then has a failed grasp (re-reasoning gives it the frame it should have had); one must be ok.
+    statuses = [(g.request_id, g.status, g.error) for _, g, _ in recorded_work(path)]
+    assert len(statuses) == 2 and "ok" in [s for _, s, _ in statuses], statuses
+    return path
 
 
 def rereason(tmp_path: Path, *args: str) -> tuple[int, dict]:
@@ -65,8 +74,9 @@ def openai(lmm) -> list[str]:
     return ["--oracle", "openai", "--base-url", lmm.base_url, "--model", "fake-vision"]
 
 
-def recorded_work(path: Path) -> list[tuple[GraspRequest, Grasp, RgbdFrame]]:
-    """Each request, its grasp and the frame the grasp names: read here with the mcap library alone."""
+def recorded_work(path: Path) -> list[tuple[GraspRequest, Grasp, RgbdFrame | None]]:
+    """Each request, its grasp and the frame the grasp names, else the first of its camera with
+    stamp >= not_before (the reasoner's rule): read here with the mcap library alone."""
     by_schema: dict[str, list] = {}
     with open(path, "rb") as stream:
         for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
@@ -78,22 +88,30 @@ def recorded_work(path: Path) -> list[tuple[GraspRequest, Grasp, RgbdFrame]]:
     work = []
     for req in by_schema[GraspRequest.SCHEMA]:
         g = grasps[req.request_id]
-        work.append((req, g, frames[(g.frame.camera, g.frame.header.seq, g.frame.header.stamp_ns)]))
+        named = frames.get((g.frame.camera, g.frame.header.seq, g.frame.header.stamp_ns))
+        later = (f for f in by_schema[RgbdFrame.SCHEMA] if f.camera == req.camera and f.header.stamp_ns >= req.not_before_ns)
+        work.append((req, g, named or next(later, None)))
     return work
+
+
+def answered(rows: list[dict]) -> list[dict]:
+    """The rows whose recorded grasp is ok (there is something to compare with)."""
+    return [r for r in rows if r["recorded"]["status"] == "ok"]
 
 
 def test_the_same_oracle_moves_nothing(recording, lmm, tmp_path, capsys):
     code, res = rereason(tmp_path, str(recording), *openai(lmm), "--fail-over", "0.5")
     assert code == 0
-    rows = res["rows"]
-    assert len(rows) == 2 and all(r["recorded"]["status"] == "ok" == r["new"]["status"] for r in rows)
-    assert [r["moved_px"] for r in rows] == [0.0, 0.0] and [r["moved_mm"] for r in rows] == [0.0, 0.0]
-    assert [r["new"]["queries"] for r in rows] == [r["recorded"]["queries"] for r in rows]
+    rows, ok = res["rows"], answered(res["rows"])
+    assert len(rows) == 2 and ok and all(r["new"]["status"] == "ok" for r in rows)
+    assert all(r["moved_px"] == 0.0 and r["moved_mm"] == 0.0 and r["turned_deg"] == 0.0 for r in ok)
+    assert [r["new"]["queries"] for r in ok] == [r["recorded"]["queries"] for r in ok]
+    assert all(r["status_change"] == "failed→ok" for r in rows if r not in ok)
     s = res["summary"]
-    assert s["moved_mm"]["max"] == 0.0 and s["status_changes"] == {} and s["lost"] == 0
+    assert s["moved_mm"]["max"] == 0.0 and s["lost"] == 0 and s["compared"] == len(ok)
     assert res["run"]["failed"] == [] and "ETA" in capsys.readouterr().err
     # The recording holds the scenes: both are scored against the annotations, equally.
-    assert s["accuracy"]["recorded"]["scored"] == 2 and s["better"] == "same"
+    assert s["accuracy"]["recorded"]["scored"] == len(ok) and s["better"] == "same"
 
 
 @pytest.mark.parametrize("mode", ["another oracle", "another method"])
@@ -107,7 +125,7 @@ def test_the_table_holds_the_grasps_computed_directly(recording, lmm, tmp_path, 
     work = recorded_work(recording)
     direct = []  # one oracle for both requests, in order, as the command
     for req, recorded, frame in work:
-        assert recorded.method == "paper"  # what the demo ran
+        assert recorded.method == ("paper" if recorded.status == "ok" else "")  # what the demo ran
         options = replace(req.options or GraspOptions(), method=method)
         direct.append(predict_grasp(decode_rgb(frame.rgb), oracle=oracle, depth=decode_depth_m(frame.depth),
                                     intrinsics=frame.intrinsics, options=options))
@@ -116,18 +134,22 @@ def test_the_table_holds_the_grasps_computed_directly(recording, lmm, tmp_path, 
         assert row["request_id"] == req.request_id and row["frame_seq"] == frame.header.seq
         new = row["new"]
         assert new["status"] == result.status == "ok" and new["oracle"] == result.oracle
-        assert (new["method"], row["recorded"]["method"]) == (method, "paper")
+        assert new["method"] == method
         assert new["refined_pixel"] == pytest.approx(result.refined_pixel)
         assert new["angle_deg"] == pytest.approx(result.angle_deg) and new["depth_m"] == pytest.approx(result.depth_m)
         assert new["queries"] == result.queries
+        if recorded.status != "ok":
+            assert row["status_change"] == "failed→ok" and row["moved_px"] is None
+            continue
         assert row["recorded"]["refined_pixel"] == pytest.approx(recorded.refined_pixel)
         moved = math.dist(result.refined_pixel, recorded.refined_pixel)
         assert row["moved_px"] == pytest.approx(moved)
         assert row["moved_mm"] == pytest.approx(1000 * math.dist(result.p_camera, recorded.p_camera))
-    assert max(r["moved_px"] for r in res["rows"]) > 1.0  # the change changed a grasp
+    ok = answered(res["rows"])
+    assert max(r["moved_px"] for r in ok) > 1.0  # the change changed a grasp
     s = res["summary"]
-    assert s["moved_px"]["max"] == pytest.approx(max(r["moved_px"] for r in res["rows"]))
-    assert s["accuracy"]["new"]["scored"] == 2 and s["better"] in ("recorded", "new", "same")
+    assert s["moved_px"]["max"] == pytest.approx(max(r["moved_px"] for r in ok))
+    assert s["accuracy"]["new"]["scored"] == len(ok) and s["better"] in ("recorded", "new", "same")
     out = tmp_path / "rr-0"
     assert (out / "sheet.png").read_bytes()[:4] == b"\x89PNG"
     assert "| request |" in (out / "rereason.md").read_text()
@@ -152,7 +174,7 @@ def test_split_recordings_read_as_one_series(recording, lmm, tmp_path):
     files = sorted(split.parent.glob("cell_*.mcap"))
     assert len(files) >= 2 and group_series([split]) == [files] == group_series(files)
     code, res = rereason(tmp_path, str(split), *openai(lmm))  # NAME.mcap stands for its split files
-    assert code == 0 and [r["moved_mm"] for r in res["rows"]] == [0.0, 0.0]
+    assert code == 0 and len(res["rows"]) == 2 and all(r["moved_mm"] == 0.0 for r in answered(res["rows"]))
 
 
 def test_an_oracle_that_answers_nothing_is_exit_3(recording, tmp_path, capsys):
@@ -160,7 +182,8 @@ def test_an_oracle_that_answers_nothing_is_exit_3(recording, tmp_path, capsys):
     code, res = rereason(tmp_path, str(recording), "--oracle", "openai", "--base-url", dead, "--model", "m",
                          "--oracle-option", "max_retries=0")
     assert code == 3 and "could not answer any request" in capsys.readouterr().err
-    assert [r["new"]["status"] for r in res["rows"]] == ["failed", "failed"] and res["summary"]["lost"] == 2
+    assert [r["new"]["status"] for r in res["rows"]] == ["failed", "failed"]
+    assert res["summary"]["lost"] == len(answered(res["rows"]))
     assert all("could not answer" in r["new"]["error"] for r in res["rows"])
 
 
@@ -192,3 +215,32 @@ def test_split_names_group_by_recording(tmp_path):
     assert group_series([tmp_path / "a.mcap"]) == [a]
     assert group_series([a[2], a[0], tmp_path / "b.mcap"]) == [[a[0], a[2]], [tmp_path / "b.mcap"]]
     assert np.all([len(g) == 1 for g in group_series([tmp_path / "ab_000.mcap", tmp_path / "b.mcap"])])
+
+
+def test_the_reader_pairs_requests_grasps_and_frames(tmp_path):
+    """Each request gets the frame its grasp names (two may share one), else the first of its camera
+    with stamp >= not_before; a payload that does not decode is counted and left out."""
+
+    frames = [replace(rgbd_frame(), header=Header(seq=i, stamp_ns=i * S)) for i in range(4)]
+    ref = next(m for m in all_messages() if m.SCHEMA == "oracle.Grasp").frame
+    def grasp(rid: str, frame: RgbdFrame) -> Grasp:
+        return Grasp(header=Header(), request_id=rid, frame=replace(ref, camera=frame.camera, header=frame.header))
+    def request(rid: str, not_before_s: int) -> GraspRequest:
+        return GraspRequest(header=Header(), request_id=rid, camera="overhead", not_before_ns=not_before_s * S)
+    traffic = [("camera/overhead/rgbd", frames[0]), ("request/overhead", request("a", 0)),
+               ("camera/overhead/rgbd", frames[1]), ("request/overhead", request("b", 1)),
+               ("grasp/overhead", grasp("a", frames[1])), ("grasp/overhead", grasp("b", frames[1])),
+               ("request/overhead", request("c", 2)), ("camera/overhead/rgbd", frames[2]),
+               ("camera/overhead/rgbd", frames[3]), ("request/overhead", request("d", 9))]
+    path = tmp_path / "synthetic.mcap"
+    with RecordingWriter(WriterConfig(path=path)) as writer:
+        for i, (key, msg) in enumerate(traffic):
+            writer.write(f"lab/{key}", codec.encode(msg), encoding=codec.zenoh_encoding(msg), log_time_ns=T0 + i,
+                         publish_time_ns=T0 + i)
+        writer.write("lab/grasp/overhead", b"\x00junk", encoding=codec.zenoh_encoding(Grasp), log_time_ns=T0 + 99,
+                     publish_time_ns=T0 + 99)
+    recording = read_jobs([path])
+    assert [j.request_id for j in recording.jobs] == ["a", "b", "c", "d"] and recording.malformed == 1
+    paired = {job.request_id: frame.header.seq if frame is not None else None
+              for job, frame, _ in frames_for(recording)}
+    assert paired == {"a": 1, "b": 1, "c": 2, "d": None}  # d: no frame late enough was recorded

@@ -39,7 +39,7 @@ from reasoner_agent.method.stopping import converged, crop_region
 from reasoner_agent.method.views import Region, identity_view, make_view
 from reasoner_agent.oracles.base import Oracle, SceneHint, says_no_object
 from reasoner_agent.prompts import Prompts, load_prompts
-from shared.messages import GraspOptions, Intrinsics
+from shared.messages import GraspOptions, Intrinsics, Round
 
 # The refinements that work on the depth map, in place of the paper's depth refinement.
 DEPTH_REFINEMENTS = frozenset(("depth_on_part", "surface_axis", "centre_across", "gripper_width"))
@@ -66,7 +66,7 @@ class _Run:
                                 brief_explanation=self.options.brief_explanation,
                                 scene_context=self.options.scene_context)
 
-    def round(self, name: str, spec, count: int) -> list[np.ndarray]:
+    def round(self, name: Round, spec, count: int) -> list[np.ndarray]:
         """Run ``count`` picks on view ``spec``; the masks of this round."""
         start = len(self.picks)
         outcome = run_round(self.oracle, self.rgb, self.depth, spec, self.grids[start:start + count],
@@ -96,10 +96,10 @@ def _search(run: _Run) -> tuple[bool, Region | None]:
     """Rounds 2–3: initial, then crop or the rest to K. Returns (stopped early, crop)."""
     opts, full = run.options, Region.full(run.width, run.height)
     m = opts.early_stop_window
-    first = run.round("initial", identity_view(run.width, run.height), m)
+    first = run.round(Round.INITIAL, identity_view(run.width, run.height), m)
     if opts.early_stop and converged(_centres(first), rho=opts.early_stop_rho, diagonal=full.diagonal):
         crop = crop_region(first, width=run.width, height=run.height, min_side=run.config.min_crop_px)
-        cropped = run.round("crop", run.view_of(crop), m)
+        cropped = run.round(Round.CROP, run.view_of(crop), m)
         if converged(_centres(cropped), rho=opts.early_stop_rho, diagonal=crop.diagonal):
             return True, crop
         crop_used = crop
@@ -107,7 +107,7 @@ def _search(run: _Run) -> tuple[bool, Region | None]:
         crop_used = None
     left = opts.iterations - len(run.picks)
     if left > 0:
-        run.round("full", identity_view(run.width, run.height), left)
+        run.round(Round.FULL, identity_view(run.width, run.height), left)
     return False, crop_used
 
 
@@ -120,11 +120,11 @@ def _orient(run: _Run, crop: Region | None, stopped_early: bool) -> float | None
         return None
     if abs(math.degrees(alpha)) > run.config.alpha_min_deg:
         region = crop if (stopped_early and crop is not None) else Region.full(run.width, run.height)
-        if stopped_early and "tight_orientation" in run.refinements and run.round_masks.get("crop"):
+        if stopped_early and "tight_orientation" in run.refinements and run.round_masks.get(Round.CROP):
             # The crop round's cells (~20 px) bound the part far closer than the first round's (~52 px).
-            region = crop_region(run.round_masks["crop"], width=run.width, height=run.height,
+            region = crop_region(run.round_masks[Round.CROP], width=run.width, height=run.height,
                                  min_side=run.config.min_crop_px)
-        run.round("orientation", run.view_of(region, alpha), run.options.early_stop_window)
+        run.round(Round.ORIENTATION, run.view_of(region, alpha), run.options.early_stop_window)
     return math.degrees(alpha)
 
 

@@ -12,11 +12,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from shared.messages import CellSelection
+from shared.messages import CellSelection, GraspStatus, Round
 
-STATUS_OK = "ok"
-STATUS_FAILED = "failed"
-STATUS_NO_OBJECT = "no_object"  # the oracle finds nothing to grasp: no grasp, honestly
+# The method's statuses are the wire's (Grasp.status).
+STATUS_OK = GraspStatus.OK
+STATUS_FAILED = GraspStatus.FAILED
+STATUS_NO_OBJECT = GraspStatus.NO_OBJECT  # the oracle finds nothing to grasp: no grasp, honestly
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -26,7 +27,7 @@ class SelectionRecord:
     skipped); ``wait_s`` the time the oracle took."""
 
     index: int
-    round: str
+    round: Round
     grid: tuple[int, int]
     cell: int | None
     polygon: tuple[tuple[float, float], ...] = ()
@@ -67,7 +68,7 @@ class GraspResult:
     those of ``refined`` that were on.
     """
 
-    status: str = STATUS_OK
+    status: GraspStatus = GraspStatus.OK
     error: str = ""
     image_size: tuple[int, int] = (0, 0)  # (width, height)
     pixel: tuple[float, float] = (0.0, 0.0)
@@ -97,7 +98,7 @@ class GraspResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == STATUS_OK
+        return self.status == GraspStatus.OK
 
     @property
     def angle_deg(self) -> float:

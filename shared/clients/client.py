@@ -12,7 +12,6 @@ import time
 import uuid
 from typing import Any, Callable
 
-from shared import codec
 from shared.errors import OracleGraspError
 from shared.messages import (
     ArmCommand, ArmState, Grasp, GraspOptions, GraspRequest, Header, PickResult, SimModel, SimState,
@@ -20,6 +19,7 @@ from shared.messages import (
 from shared.requester import RequestWatch
 from shared.scene_state import WorldSnapshot
 from shared.session import AgentRuntime
+from shared.sim_models import SimModels
 
 
 def put_command(rt: AgentRuntime, *, arm: str, command: str, **fields: Any) -> ArmCommand:
@@ -82,6 +82,8 @@ class WorkcellClient:
     def __init__(self, rt: AgentRuntime, *, arm: str = "panda", world: str = "cell", camera: str = "overhead",
                  watchdog: Callable[[], None] = lambda: None) -> None:
         self.rt, self.arm, self.world, self.camera = rt, arm, world, camera
+        self.models = SimModels(rt, fetch_timeout_s=10.0)
+        self._watchdog = watchdog
         self.results, self.grasps, self.states, self.arm_states = (_Mailbox(watchdog) for _ in range(4))
         k = rt.keys
         rt.subscribe(k.arm_result(arm), PickResult, self.results.put)
@@ -90,34 +92,59 @@ class WorkcellClient:
         rt.subscribe(k.arm_state(arm), ArmState, self.arm_states.put)
         self.watch = RequestWatch(rt)
         self._viz: bytes | None = None
+        self._viz_count = 0
+        self._viz_cond = threading.Condition()
         rt.declare(rt.session.declare_subscriber(k.viz_grasp(camera), self._on_viz))
 
     def _on_viz(self, sample: Any) -> None:
-        self._viz = sample.payload.to_bytes()
+        with self._viz_cond:
+            self._viz = sample.payload.to_bytes()
+            self._viz_count += 1
+            self._viz_cond.notify_all()
 
     def latest_overlay_jpeg(self) -> bytes | None:
         """The reasoner's latest overlay (JPEG), if one came."""
         return self._viz
 
+    def overlay_count(self) -> int:
+        """How many overlays came so far (to wait for the ones after a point)."""
+        with self._viz_cond:
+            return self._viz_count
+
+    def wait_overlay(self, *, count: int, timeout_s: float) -> bytes | None:
+        """The latest overlay once ``count`` have come, or the latest one there is after ``timeout_s``.
+
+        A pick's grasp gets one overlay, and a second, with the outcome, once the reasoner has the
+        pick's result: ``wait_overlay(count=before + 2, ...)`` gets that one."""
+        with self._viz_cond:
+            self._viz_cond.wait_for(lambda: self._viz_count >= count, timeout_s)
+            return self._viz
+
     def command(self, command: str, **fields: Any) -> ArmCommand:
         return put_command(self.rt, arm=self.arm, command=command, **fields)
 
     def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
-        for reply in self.rt.session.get(self.rt.keys.sim_model(self.world), timeout=timeout_s):
-            if reply.ok is not None:
-                return codec.decode(reply.ok.payload.to_bytes(), SimModel)
-        raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within {timeout_s:.0f} s")
+        """The model the world serves now; raises StepTimeout when it does not answer in ``timeout_s``."""
+        model = self.models.fetch(self.world, timeout_s=timeout_s)
+        if model is None:
+            raise StepTimeout(f"no answer on {self.rt.keys.sim_model(self.world)} within {timeout_s:.0f} s")
+        return model
 
     def reset(self, *, seed: int = -1, object_name: str = "", timeout_s: float = 60.0) -> WorldSnapshot:
-        """A new scene; returns once the world publishes its new model id."""
+        """A new scene; returns once the world publishes its new model id and serves that model."""
+        deadline = time.monotonic() + timeout_s
         before = self.states.latest()
         old_id = before.model_id if before is not None else None
         self.command("reset", seed=seed, object_name=object_name)
         state = self.states.wait(lambda s: s.model_id != old_id, timeout_s, "new scene (SimState with a new model id)")
-        model = self.sim_model()
-        while model.model_id != state.model_id:  # the queryable may answer for the previous scene once
-            state = self.states.wait(lambda s: True, timeout_s, "SimState")
-            model = self.sim_model()
+        model = self.models.get(self.world, state.model_id)
+        while model is None:  # the queryable may answer for the previous scene once
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise StepTimeout(f"no SimModel {state.model_id} on {self.rt.keys.sim_model(self.world)} "
+                                  f"within {timeout_s:.0f} s")
+            state = self.states.wait(lambda s: True, left, "SimState")
+            model = self.models.get(self.world, state.model_id)
         return WorldSnapshot(model=model, state=state)
 
     def pick(self, *, options: GraspOptions | None = None, timeout_s: float = 180.0) -> tuple[PickResult, Grasp | None]:
@@ -155,6 +182,17 @@ class WorkcellClient:
                     self.rt.put(self.rt.keys.request(self.camera), due[0])
         finally:
             self.watch.end()
+
+    def wait_camera_frame(self, *, timeout_s: float = 60.0) -> None:
+        """Return once the camera has put a frame: a cold camera fetches and compiles the scene
+        (textured meshes take seconds), and a first request before that finds no frame."""
+        frames = _Mailbox(self._watchdog)
+        sub = self.rt.session.declare_subscriber(self.rt.keys.camera_rgbd(self.camera),
+                                                 lambda _sample: frames.put("", True))
+        try:
+            frames.wait(lambda _m: True, timeout_s, f"a frame of camera {self.camera!r}")
+        finally:
+            sub.undeclare()
 
     def latest_state(self, *, timeout_s: float = 10.0) -> SimState:
         """The newest SimState, waiting for a first one if none came yet."""

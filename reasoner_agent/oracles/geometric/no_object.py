@@ -9,6 +9,10 @@ does not. So, with the object mask at work resolution:
 
 - nothing found: no object;
 - found by depth (it stands above a fitted table plane): an object;
+- found by the cut against a textured border (one clean piece, see
+  :mod:`~reasoner_agent.oracles.geometric.background`; a textured scene
+  cuts into fragments and is left to the colour model): an object, since a
+  grainy surround's spread hides any contrast (0.3 for a cup on wood);
 - found by colour: an object when its mean colour lies at least
   ``MIN_CONTRAST`` times the surrounding ring's own colour spread from the
   ring's mean colour. On the cell's library the least contrast is 1.8 (a
@@ -49,7 +53,7 @@ def no_object_reason(rgb_work: np.ndarray, shape: ObjectShape) -> str:
     ``rgb_work`` is the RGB image at the shape's work resolution."""
     if not shape.found or shape.mask is None:
         return "nothing stands out from the background (an empty surface?)"
-    if shape.source == "depth":
+    if shape.source in ("depth", "texture"):
         return ""
     c = contrast(rgb_work, shape.mask)
     if c < MIN_CONTRAST:
