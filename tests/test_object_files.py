@@ -95,8 +95,8 @@ def test_eval_picks_objects_from_files_over_the_bus(tmp_path, block_xml, block_o
     # pick at the annotation is checked in test_pick's way below and in tests/test_pick.py).
     assert annotated["success %"] in (0.0, 100.0) and bare["success %"] in (0.0, 100.0)
     assert proc.stderr.count(" pick: ") == 2
-    assert np.isfinite(annotated["RMSE full (mm)"])  # scored against its annotation file
-    assert not np.isfinite(bare["RMSE full (mm)"])  # no annotations: pick success only
+    assert annotated["RMSE full (mm)"] is not None and np.isfinite(annotated["RMSE full (mm)"])  # its annotations
+    assert bare["RMSE full (mm)"] is None  # no annotations: pick success only (the JSON has no NaN)
 
 
 needs_scanned = pytest.mark.skipif(not scanned.names(), reason=scanned.INSTALL_HINT)
