@@ -9,13 +9,20 @@ requester that asks again when its reasoner goes), each asking back to back.
 Everything meets through one router on loopback.
 
 Prints, in one run: the single-cell latency (1 cell, 1 reasoner: the
-baseline), then per pool size the grasps per minute beside ideal linear
-scaling (the 1-reasoner figure times the pool size), p50/p95 latency beside
-the single-cell one, and how the claims spread over the reasoners. Targets:
+baseline), then per pool size the grasps per minute (completed in the
+measured window; cells / mean latency, Little's law, beside it) beside ideal
+linear scaling
+(the 1-reasoner figure times the pool size), p50/p95 latency beside the
+single-cell one, how the claims spread over the reasoners, failed grasps and
+requests that got more than one grasp. With ``--capacity 2`` 4 reasoners have
+room for all 8 cells (the latency target); with ``--capacity 1
+--server-concurrency 3`` every pool size is saturated (the scaling target).
+Targets:
 >= 0.9 x linear at 4 reasoners; p95 <= 1.2 x single-cell while the pool has
 room for every cell (reasoners x capacity >= cells).
 
     .venv/bin/python bench/bench_pool.py [--cells 8] [--pools 1,2,4] [--duration 40] [--delay 0.93]
+        [--capacity 2] [--server-concurrency 6]
 """
 
 from __future__ import annotations
@@ -119,11 +126,10 @@ def run_setting(args, *, reasoners: int, cells: int, duration_s: float, log_dir:
         rt.subscribe(Keys().grasp("*"), Grasp, lambda _k, g: grasps.update([g.request_id]))
         synthetic = [SyntheticWorkcell(rt, camera=f"cam{i}") for i in range(cells)]
         latencies, counted, failed = drive(synthetic, duration_s=duration_s, warmup=1)
-    # Each cell always has one request out (the next one is put within a millisecond of a grasp): by Little's law
-    # the pool's steady rate is cells / mean latency. The count in the window is shown beside it; with grasps of
-    # 16 s in a 40 s window its edges weigh.
+    # The rate is the grasps completed in the window. Beside it, cells / mean latency (Little's law: each cell
+    # always has one request out), which the burst that opens the window biases upwards where requests queue.
     return {"reasoners": reasoners, "cells": cells, "grasps": len(latencies), "failed": failed,
-            "per_min": 60.0 * cells / statistics.fmean(latencies), "counted_per_min": counted, "p50": statistics.median(latencies),
+            "per_min": counted, "little_per_min": 60.0 * cells / statistics.fmean(latencies), "p50": statistics.median(latencies),
             "p95": _p95(latencies), "claims": dict(sorted(claims.items())),
             "duplicates": sum(n > 1 for n in grasps.values())}
 
@@ -151,14 +157,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"single cell, 1 reasoner: p50 {single['p50']:.2f} s, p95 {single['p95']:.2f} s "
           f"({single['grasps']} grasps)", flush=True)
     rows = []
-    print(f"{'reasoners':>9} {'grasps/min':>10} {'counted':>8} {'linear':>8} {'ratio':>6} {'p50 s':>6} {'p95 s':>6} "
+    print(f"{'reasoners':>9} {'grasps/min':>10} {'little':>8} {'linear':>8} {'ratio':>6} {'p50 s':>6} {'p95 s':>6} "
           f"{'p95/single':>10}  claims per reasoner, failed, duplicates", flush=True)
     for n in pools:
         r = run_setting(args, reasoners=n, cells=args.cells, duration_s=args.duration, log_dir=args.log_dir)
         base = rows[0]["per_min"] / rows[0]["reasoners"] if rows else r["per_min"] / n
         r["linear"] = base * n
         rows.append(r)
-        print(f"{n:>9} {r['per_min']:>10.1f} {r['counted_per_min']:>8.1f} {r['linear']:>8.1f} {r['per_min'] / r['linear']:>6.2f} "
+        print(f"{n:>9} {r['per_min']:>10.1f} {r['little_per_min']:>8.1f} {r['linear']:>8.1f} {r['per_min'] / r['linear']:>6.2f} "
               f"{r['p50']:>6.2f} {r['p95']:>6.2f} {r['p95'] / single['p50']:>10.2f}  {r['claims']}, "
               f"{r['failed']}, {r['duplicates']}", flush=True)
     last = rows[-1]
