@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from arm_agent.errors import ArmError
 from shared.messages import FrameRef, Grasp
 from shared.projection import camera_to_world, pixel_to_camera
 
@@ -32,7 +33,7 @@ class GraspPoint:
     source: str  # "p_world", "p_camera" or "pixel"
 
 
-class DeprojectionError(ValueError):
+class DeprojectionError(ArmError):
     """The grasp's depth or points are invalid or inconsistent with its frame."""
 
 

@@ -22,13 +22,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from arm_agent.deproject import DeprojectionError, GraspPoint, deproject
-from shared.errors import ConfigError, OracleGraspError
+from arm_agent.errors import ArmError
+from shared.errors import ConfigError
 from shared.messages import Grasp
 
 CHECKS = ("request", "status", "deadline", "stale", "depth", "workspace", "ik", "limits")
 
 
-class GraspRefused(OracleGraspError):
+class GraspRefused(ArmError):
     """A grasp failed a safety check; ``check`` is one of :data:`CHECKS`."""
 
     def __init__(self, check: str, detail: str) -> None:

@@ -21,6 +21,7 @@ from shared.keys import Keys
 from shared.messages import Header, Image, Intrinsics, Pose, RgbdFrame
 from shared.pacing import RatePacer
 from shared.session import AgentRuntime
+from shared.errors import ConfigError
 
 MAX_RATE_HZ = 1000.0
 STATS_INTERVAL_S = 10.0
@@ -35,9 +36,12 @@ class CameraConfig:
     encoding: EncodingConfig = field(default_factory=EncodingConfig)
 
     def __post_init__(self) -> None:
-        Keys().camera_rgbd(self.camera)  # raises ValueError for a name that cannot be a key segment
+        try:
+            Keys().camera_rgbd(self.camera)
+        except ValueError as exc:  # a name that cannot be a key segment
+            raise ConfigError(f"camera name: {exc}") from exc
         if not 0 < self.rate_hz <= MAX_RATE_HZ:
-            raise ValueError(f"rate {self.rate_hz} Hz: expected 0 < rate <= {MAX_RATE_HZ:g}")
+            raise ConfigError(f"rate {self.rate_hz} Hz: expected 0 < rate <= {MAX_RATE_HZ:g}")
 
 
 @dataclass(frozen=True, kw_only=True)

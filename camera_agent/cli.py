@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         return _run(args)
     except Stopped:
         return 0  # stopped before it was up: the log says so, like any stop
-    except (OracleGraspError, ValueError) as exc:
+    except OracleGraspError as exc:  # ConfigError, CameraError: one line, exit 2
         print(f"oracle-grasp camera: error: {exc}", file=sys.stderr)
         return 2
 

@@ -34,6 +34,7 @@ import numpy as np
 from shared.images import (DEFAULT_JPEG_QUALITY, DEFAULT_PNG_LEVEL, DEPTH_ENCODINGS, RGB_ENCODINGS,
                            encode_depth, encode_rgb)
 from shared.messages import Image
+from shared.errors import ConfigError
 
 # What the CLI offers for depth: the lossless float and the compact 16-bit PNG
 # (raw u16 is accepted too: half the bytes of float32 at no CPU).
@@ -51,13 +52,13 @@ class EncodingConfig:
 
     def __post_init__(self) -> None:
         if self.rgb not in RGB_ENCODINGS:
-            raise ValueError(f"rgb encoding {self.rgb!r}: expected one of {list(RGB_ENCODINGS)}")
+            raise ConfigError(f"rgb encoding {self.rgb!r}: expected one of {list(RGB_ENCODINGS)}")
         if self.depth not in DEPTH_ENCODINGS:
-            raise ValueError(f"depth encoding {self.depth!r}: expected one of {list(DEPTH_ENCODINGS)}")
+            raise ConfigError(f"depth encoding {self.depth!r}: expected one of {list(DEPTH_ENCODINGS)}")
         if not 1 <= self.jpeg_quality <= 100:
-            raise ValueError(f"jpeg quality {self.jpeg_quality}: expected 1..100")
+            raise ConfigError(f"jpeg quality {self.jpeg_quality}: expected 1..100")
         if not 0 <= self.png_level <= 9:
-            raise ValueError(f"png level {self.png_level}: expected 0..9 (zlib)")
+            raise ConfigError(f"png level {self.png_level}: expected 0..9 (zlib)")
 
 
 def encode_view(rgb: np.ndarray, depth_m: np.ndarray | None, config: EncodingConfig) -> tuple[Image, Image | None]:

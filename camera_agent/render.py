@@ -32,6 +32,7 @@ import numpy as np
 from camera_agent.errors import SceneError
 from shared.messages import MAX_IMAGE_SIDE, Intrinsics, Pose
 from shared.projection import intrinsics_from_fovy
+from shared.errors import ConfigError
 
 # A pixel this close to the far plane saw nothing.
 FAR_FRACTION = 0.999
@@ -50,13 +51,13 @@ class RenderConfig:
 
     def __post_init__(self) -> None:
         if not self.camera:
-            raise ValueError("camera: expected a camera name of the scene, e.g. 'overhead'")
+            raise ConfigError("camera: expected a camera name of the scene, e.g. 'overhead'")
         if (self.width is None) != (self.height is None):
-            raise ValueError("size: give both width and height, or neither (the camera's resolution)")
+            raise ConfigError("size: give both width and height, or neither (the camera's resolution)")
         for name in ("width", "height"):
             value = getattr(self, name)
             if value is not None and not 0 < value <= MAX_IMAGE_SIDE:
-                raise ValueError(f"{name} {value}: expected 1..{MAX_IMAGE_SIDE} pixels")
+                raise ConfigError(f"{name} {value}: expected 1..{MAX_IMAGE_SIDE} pixels")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from shared.errors import ConfigError
+
 SENSORS = ("ideal", "realistic")
 
 
@@ -55,13 +57,13 @@ class SensorConfig:
 
     def __post_init__(self) -> None:
         if self.kind not in SENSORS:
-            raise ValueError(f"sensor {self.kind!r}: expected one of {', '.join(SENSORS)}")
+            raise ConfigError(f"sensor {self.kind!r}: expected one of {', '.join(SENSORS)}")
         for name in ("baseline_m", "subpixel", "edge_jump_m"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
+                raise ConfigError(f"{name}: expected > 0, got {getattr(self, name)}")
         for name in ("dark_drop", "dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name}: expected a probability in [0, 1], got {getattr(self, name)}")
+                raise ConfigError(f"{name}: expected a probability in [0, 1], got {getattr(self, name)}")
 
 
 def depth_sigma_m(z_m: np.ndarray, *, config: SensorConfig, width_px: int) -> np.ndarray:

@@ -26,6 +26,7 @@ from camera_agent.sensor import SensorConfig, apply_sensor
 from shared.messages import SimState
 from shared.session import AgentRuntime
 from shared.sim_models import SimModels
+from shared.errors import ConfigError
 
 REPEAT_S = 1.0
 WAITING_LOG_S = (2.0, 10.0)  # first "waiting" line, then one every ...
@@ -44,9 +45,9 @@ class SimCameraConfig:
 
     def __post_init__(self) -> None:
         if not self.world or "/" in self.world or "*" in self.world:
-            raise ValueError(f"world {self.world!r}: expected a name without '/' or '*', e.g. 'cell'")
+            raise ConfigError(f"world {self.world!r}: expected a name without '/' or '*', e.g. 'cell'")
         if self.fetch_timeout_s <= 0:
-            raise ValueError(f"fetch timeout {self.fetch_timeout_s} s: expected > 0")
+            raise ConfigError(f"fetch timeout {self.fetch_timeout_s} s: expected > 0")
 
 
 class LatestState:

@@ -55,7 +55,7 @@ def test_holes_at_depth_edges_and_on_dark_surfaces_and_a_shift():
 
 
 def test_sensor_config_rejects_what_is_not_a_sensor():
-    with pytest.raises(ValueError, match="ideal, realistic"):
+    with pytest.raises(ConfigError, match="ideal, realistic"):
         SensorConfig(kind="kinect")
 
 

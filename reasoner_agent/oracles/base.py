@@ -2,12 +2,18 @@
 
 An oracle answers two questions:
 - Scene Context Prompt (SCP): describe the principal object, from the full image;
-- Grasp Region Prompt (GRP): pick one cell of a gridded view.
+- Grasp Region Prompt (GRP): select one cell of a gridded view.
 
-Oracles must be thread-safe: the picks of one round are sent concurrently.
+Oracles must be thread-safe: the queries of one round are sent concurrently.
+Every oracle is a context manager whose ``close()`` releases what it holds
+(an HTTP client's connections; nothing for the embedded ones).
 
-    OracleError            an oracle could not answer at all (server unreachable, bad config)
-     └── OracleUnavailable the server is down or times out after every retry
+    OracleGraspError                          (shared.errors)
+     ├── ConfigError                          an option or flag an oracle does not take
+     └── OracleError                          an oracle could not answer at all
+          ├── OracleUnavailable               the server is down or times out after every retry
+          ├── ServerRejected  (chat.transport) a 4xx that a retry cannot fix
+          └── ServerFailed    (chat.transport) 429 or 5xx to every attempt
 """
 
 from __future__ import annotations
@@ -111,3 +117,20 @@ class Oracle(Protocol):
     def close(self) -> None:
         """Release connections."""
         ...
+
+    def __enter__(self) -> "Oracle": ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
+class Closing:
+    """``with oracle:`` for the oracles: ``__exit__`` is their one ``close()``."""
+
+    def close(self) -> None:
+        """Nothing to release (an oracle holding connections overrides it)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

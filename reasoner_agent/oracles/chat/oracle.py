@@ -19,7 +19,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
+from reasoner_agent.oracles.base import CellAnswer, Closing, GridView, SceneHint
 from reasoner_agent.oracles.chat.reply import clean_description, parse_cell_reply
 from reasoner_agent.oracles.chat.transport import JsonClient, RetryPolicy, ServerFailed
 from shared.errors import ConfigError
@@ -140,7 +140,7 @@ def retry_note(n_cells: int, error: str) -> str:
             f"{n_cells - 1}> on the first line, then EXPLANATION: <one sentence>.")
 
 
-class ChatOracle:
+class ChatOracle(Closing):
     """Base of the HTTP oracles. Subclasses set ``name``, ``path`` and implement
     :meth:`_body` and :meth:`_reply_text`."""
 
@@ -216,12 +216,6 @@ class ChatOracle:
 
     def close(self) -> None:
         self._client.close()
-
-    def __enter__(self) -> "ChatOracle":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(url={self.url!r}, model={self.model!r})"

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reasoner_agent.oracles.base import CellAnswer, GridView, SceneHint
+from reasoner_agent.oracles.base import CellAnswer, Closing, GridView, SceneHint
 from shared.errors import ConfigError
 
 Answer = int | None | CellAnswer
@@ -37,7 +37,7 @@ class Call:
     prompt: str
 
 
-class ScriptedOracle:
+class ScriptedOracle(Closing):
     """Answers GRPs from ``answers`` and the SCP with ``context``. Thread-safe.
 
     ``delay_s`` holds every answer back that long, to stand in for a

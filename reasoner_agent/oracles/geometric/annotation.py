@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.base import CellAnswer, GridView, OracleError, PixelAnnotation, SceneHint
+from reasoner_agent.oracles.base import CellAnswer, Closing, GridView, OracleError, PixelAnnotation, SceneHint
 from reasoner_agent.oracles.geometric.along_part import ALONG_WEIGHT, PartAxis, choose_cell
 from shared.errors import ConfigError
 
@@ -77,7 +77,7 @@ class AnnotationConfig:
                               "(0 = every pick on the annotated centre)")
 
 
-class AnnotationOracle:
+class AnnotationOracle(Closing):
     """Describe and pick from ground truth."""
 
     name = "annotation"

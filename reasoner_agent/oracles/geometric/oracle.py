@@ -30,7 +30,7 @@ from dataclasses import dataclass, fields
 import cv2
 import numpy as np
 
-from reasoner_agent.oracles.base import NO_OBJECT, CellAnswer, GridView, SceneHint
+from reasoner_agent.oracles.base import CellAnswer, Closing, GridView, NO_OBJECT, SceneHint
 from reasoner_agent.oracles.geometric.along_part import PartAxis, choose_cell
 from reasoner_agent.oracles.geometric.no_object import no_object_reason
 from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, resize_to, work_scale, work_size
@@ -69,7 +69,7 @@ class _ViewHeat:
     no_object: str = ""
 
 
-class GeometricOracle:
+class GeometricOracle(Closing):
     """Describe and pick from the shape of the principal object."""
 
     name = "geometric"
