@@ -84,13 +84,6 @@ class Plan:
         index = int(np.searchsorted(self.starts, t_s, side="right")) - 1
         return self.segments[min(max(index, 0), len(self.segments) - 1)]
 
-    def end_of(self, name: str) -> float:
-        """Plan time (s) at which the first segment called ``name`` ends."""
-        for s in self.segments:
-            if s.name == name:
-                return s.t0_s + s.duration_s
-        raise KeyError(f"no segment {name!r}; segments: {self.names}")
-
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, float]:
         seg = self.segment_at(t_s)
         return seg.sample(t_s - seg.t0_s)

@@ -49,7 +49,7 @@ class Workspace:
     (less is depth noise on the table top itself);
     ``z_max`` caps how high a grasp point may be; ``reach_m`` is the largest
     distance from the shoulder (``shoulder``) at which a top-down grasp is
-    still solvable for a Panda (~0.79 m, FIELD-NOTES) less a margin.
+    still solvable for a Panda (top-down grasps fail beyond ~0.79 m from the shoulder) less a margin.
     """
 
     x_range: tuple[float, float] = (0.2, 0.8)

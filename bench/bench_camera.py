@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
 import struct
 import subprocess
 import sys
@@ -44,6 +43,7 @@ import zenoh  # noqa: E402
 from camera_agent import fake_world  # noqa: E402
 from camera_agent.render import RenderConfig, SceneRenderer, load_model  # noqa: E402
 from shared import codec  # noqa: E402
+from shared.clients.launcher import free_port  # noqa: E402
 from shared.images import decode_depth_m, decode_rgb, encode_depth, encode_rgb  # noqa: E402
 from shared.keys import Keys  # noqa: E402
 from shared.messages import RgbdFrame  # noqa: E402
@@ -125,12 +125,6 @@ def encoding_rows(rgb: np.ndarray, depth: np.ndarray, reps: int) -> list[tuple[s
 
 
 # --------------------------------------------------------------------------- 3. transport
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def spawn(args: list[str]) -> subprocess.Popen:

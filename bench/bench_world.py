@@ -2,8 +2,8 @@
 
 Baseline: the bundled Panda alone (no table, no object). Then the full cell
 for each library object at rest, and the cell while the hand squeezes an
-object (contacts on the pads). FIELD-NOTES reports 30–60 k steps/s for a full
-scene on a 2-core machine. Also: the time to build a scene and to export it.
+object (contacts on the pads). A full grasping scene (elliptic cones, implicitfast,
+1–2 ms steps) stepped at 30–60 k steps/s on a 2-core machine before. Also: the time to build a scene and to export it.
 
     .venv/bin/python bench/bench_world.py [--steps N]
 """
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     sim_model = world.to_sim_model("sim")
     export_s = time.perf_counter() - start
-    print(f"\nfull cell median {np.median(rates):.0f} steps/s (FIELD-NOTES: 30-60 k); "
+    print(f"\nfull cell median {np.median(rates):.0f} steps/s (before: 30-60 k); "
           f"export {export_s * 1e3:.0f} ms, MJCF {len(sim_model.mjcf) / 1024:.0f} KiB")
     return 0
 

@@ -9,7 +9,7 @@ from camera_agent.encoding import DEPTH_CHOICES, EncodingConfig
 from camera_agent.errors import CameraError
 from camera_agent.sensor import SENSORS, SensorConfig
 from shared.cli_parser import CliParser
-from shared.errors import OracleGraspError, Stopped
+from shared.errors import ConfigError, OracleGraspError, Stopped
 from shared.images import DEFAULT_JPEG_QUALITY, DEFAULT_PNG_LEVEL, RGB_ENCODINGS
 from shared.logs import setup_logging
 from shared.session import AgentRuntime, add_zenoh_arguments, settings_from_args
@@ -69,7 +69,7 @@ def parse_size(text: str) -> tuple[int | None, int | None]:
         return None, None
     width, sep, height = text.lower().partition("x")
     if not sep or not width.isdigit() or not height.isdigit():
-        raise ValueError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 640x480, or auto")
+        raise ConfigError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 640x480, or auto")
     return int(width), int(height)
 
 

@@ -5,7 +5,7 @@ Every agent takes the same Zenoh flags (``--mode --connect --listen --config
 declares the agent's liveliness token, turns SIGINT/SIGTERM into ``rt.stop``
 and always closes the session on the way out: a zenoh-python process that
 ends with a callback subscriber or queryable still declared hangs at exit
-(FIELD-NOTES, zenoh-python#434).
+(zenoh-python#434, still so in 1.10).
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ from shared.malformed import MalformedCounter
 M = TypeVar("M")
 MODES = ("peer", "client", "router")
 # Reconnect quickly after a router restart: the default backoff caps at 4 s;
-# this resumed within ~0.5 s (FIELD-NOTES). Inserted as one object on purpose.
+# this resumed within ~0.5 s after a router restart on loopback, inserted as one object (the
+# whole connect/retry map).
 CLIENT_ATTEMPT_MS = 1000
 CELL_RETRY = {"period_init_ms": 100, "period_max_ms": 250, "period_increase_factor": 2}
 

@@ -138,7 +138,7 @@ def latest_q(arm_states: Inbox) -> np.ndarray:
     while True:
         try:
             _, state, _ = arm_states.get(timeout_s=0.0)
-        except Exception:  # queue.Empty: what we have is the latest
+        except TimeoutError:  # nothing more queued: what we have is the latest
             return np.array(state.q)
 
 

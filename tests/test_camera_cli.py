@@ -5,12 +5,13 @@ from __future__ import annotations
 import pytest
 
 from camera_agent.cli import build_parser, main, parse_size
+from shared.errors import ConfigError
 
 
 def test_size_parsing():
     assert parse_size("320x240") == (320, 240)
     assert parse_size("auto") == (None, None)
-    with pytest.raises(ValueError, match="expected WIDTHxHEIGHT"):
+    with pytest.raises(ConfigError, match="expected WIDTHxHEIGHT"):
         parse_size("big")
 
 

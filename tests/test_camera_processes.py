@@ -4,7 +4,6 @@ frame stamped with the sim time of the state it shows."""
 
 from __future__ import annotations
 
-import queue
 import subprocess
 import sys
 
@@ -155,7 +154,7 @@ class ArmCell:
         while True:
             try:
                 _, state, _ = self.states.get(timeout_s=0.0)
-            except queue.Empty:
+            except TimeoutError:
                 break
             self._qpos_by_stamp[state.header.stamp_ns] = state.qpos
         qpos = self._qpos_by_stamp.get(stamp_ns)
@@ -249,5 +248,5 @@ def test_frames_show_the_object_the_arm_agent_lifts(zenoh_router, client_session
 def _poll(inbox: Inbox):
     try:
         return inbox.get(timeout_s=0.0)[1]
-    except queue.Empty:
+    except TimeoutError:
         return None

@@ -69,13 +69,15 @@ def run_agent_cycles(name: str, runs: int, zenoh_router, client_session, tmp_pat
         while name != "router" and alive(client_session, key):
             assert time.monotonic() < deadline, f"the previous {name}'s token never went away"
         proc = subprocess.Popen([sys.executable, "-m", "shared.cli", *args], cwd=REPO, env=agent_env(),
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        if name != "router":  # a second router is not reachable from our session; it is up when it listens
+                                stdout=subprocess.PIPE if name == "router" else subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        if name != "router":
             while not alive(client_session, key):
                 assert proc.poll() is None, proc.stderr.read()
                 assert time.monotonic() < deadline, f"{name} never came up"
-        else:
-            time.sleep(1.0)  # no bus signal from an unconnected router; give it its start-up time
+        else:  # a second router is not reachable from our session: it says when it listens
+            line = proc.stdout.readline()
+            assert line.startswith("router ready"), (line, proc.stderr.read() if proc.poll() is not None else "")
         sig = signal.SIGINT if run % 2 == 0 else signal.SIGTERM
         assert stop_and_time(proc, sig) < STOP_WITHIN_S
 

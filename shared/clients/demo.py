@@ -139,7 +139,7 @@ def _fmt_ms(v: float | None) -> str:
     return "–" if v is None else f"{v * 1000:.1f} ms"
 
 
-def run_pick(client: WorkcellClient, index: int, seed: int, out: Path, timeout_s: float, *,
+def run_pick(client: WorkcellClient, *, index: int, seed: int, out: Path, timeout_s: float,
              cell: str = "") -> PickLine:
     scene = client.reset(seed=seed)
     before = client.overlay_count()
@@ -244,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
             def picks(client: WorkcellClient) -> None:
                 label = client.world if args.cells > 1 else ""
                 for i in range(1, args.picks + 1):
-                    line = run_pick(client, i, args.seed + i - 1, out, args.pick_timeout, cell=label)
+                    line = run_pick(client, index=i, seed=args.seed + i - 1, out=out, timeout_s=args.pick_timeout, cell=label)
                     with lock:
                         lines.append(line)
                         say(line.text(args.picks))

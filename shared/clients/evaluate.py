@@ -99,8 +99,8 @@ def variants(ablation: bool, k_sweep: bool, *, method: str = "paper") -> dict[st
     return {name: replace(o, method=method) for name, o in out.items()}
 
 
-def run_scene(client: WorkcellClient, obj: str, trial: int, seed: int, opts: dict[str, GraspOptions], progress: Progress,
-              sheet: dict[str, report.Tile], *, method: str = "paper") -> list[Trial]:
+def run_scene(client: WorkcellClient, obj: str, *, trial: int, seed: int, opts: dict[str, GraspOptions],
+              progress: Progress, sheet: dict[str, report.Tile], method: str = "paper") -> list[Trial]:
     scene = client.reset(object_name=obj, seed=seed)
     ident = dict(object_name=scene.model.object_name, trial=trial, seed=seed)
     rows = []
@@ -182,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
                 index = library.index(obj) if obj in library else i
                 for t in range(args.trials):
                     seed = scene_seed(base=args.seed, trial=t, object_index=index, library_size=len(library))
-                    rows += run_scene(client, obj, t, seed, extra, progress, sheet, method=args.method)
+                    rows += run_scene(client, obj, trial=t, seed=seed, opts=extra, progress=progress, sheet=sheet,
+                                      method=args.method)
     except KeyboardInterrupt:
         print("interrupted: the cell is stopped; partial results not written", file=sys.stderr)
         return 130

@@ -81,7 +81,7 @@ class McapFile:
             self._stream,
             chunk_size=config.chunk_size_bytes,
             compression=COMPRESSIONS[config.compression],
-            # Summary offsets pointing at empty groups trip independent checkers (FIELD-NOTES).
+            # Summary offsets pointing at empty groups are flagged by independent checkers (pymcap-cli's doctor).
             use_summary_offsets=False,
         )
         self._mcap.start(library=wk.library())

@@ -29,8 +29,12 @@ class Inbox:
             self._sub = session.declare_subscriber(key, on_sample)
 
     def get(self, timeout_s: float = 10.0) -> tuple[str, Any, Any]:
-        """(key, decoded message or bytes, zenoh.SampleKind); raises queue.Empty on timeout."""
-        return self._q.get(timeout=timeout_s)
+        """(key, decoded message or bytes, zenoh.SampleKind); raises TimeoutError when none came
+        in ``timeout_s``, as :meth:`wait_for` does: one timeout exception for the Inbox."""
+        try:
+            return self._q.get(timeout=timeout_s)
+        except queue.Empty:
+            raise TimeoutError(f"no sample within {timeout_s} s") from None
 
     def wait_for(self, predicate: Callable[[str, Any, Any], bool], timeout_s: float = 10.0) -> tuple[str, Any, Any]:
         deadline = time.monotonic() + timeout_s

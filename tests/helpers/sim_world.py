@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import queue
 
 import numpy as np
 import zenoh
@@ -46,6 +45,6 @@ def put_until_seen(world: World, frames: Inbox, qpos: np.ndarray, *, stamp_ns: i
         world.put_state(qpos, stamp_ns=stamp_ns)
         try:
             return frames.wait_for(lambda _k, f, _s: f.header.stamp_ns == stamp_ns, timeout_s=0.5)[1]
-        except (TimeoutError, queue.Empty):
+        except TimeoutError:
             continue
     raise AssertionError(f"no frame of the state stamped {stamp_ns} in 30 s")
