@@ -62,8 +62,22 @@ def tables(rows: list, *, oracle: str, wall_s: float) -> dict[str, Any]:
         "queries": asdict(mean_std([r.queries for r in full if r.status == "ok"])),
         "failed_grasps": sum(r.status != "ok" for r in rows),
         "k_sweep": k_rows,
+        "variants": _variant_rows(by, objects, variants),
         "wall_s": wall_s,
     }
+
+
+def _variant_rows(by: dict, objects: list[str], variants: list[str]) -> dict[str, Any]:
+    """Per variant: position RMSE and orientation MAE per object, as mean ± std over
+    objects (the fair metric; ``pos_centre`` the former one), and the grasps it did not give."""
+    out = {}
+    for v in sorted(variants, key=lambda name: (name != "full", name)):
+        trials = {o: by.get((o, v), []) for o in objects}
+        out[v] = {"pos": asdict(mean_std([rmse([t.pos_err_mm for t in ts]) for ts in trials.values() if ts])),
+                  "pos_centre": asdict(mean_std([rmse([t.pos_centre_mm for t in ts]) for ts in trials.values() if ts])),
+                  "ori": asdict(mean_std([mae([t.ori_err_deg for t in ts]) for ts in trials.values() if ts])),
+                  "no_grasp": sum(t.status != "ok" for ts in trials.values() for t in ts)}
+    return out
 
 
 def markdown(res: dict[str, Any]) -> str:
@@ -82,6 +96,12 @@ def markdown(res: dict[str, Any]) -> str:
         lines.append(f"| {v} | {_ms(m['NRMSE x1e2'])} | {_ms(m['MAE deg'])} |")
     lines += ["", f"Early stopping: {res['early_stop_rate'] * 100:.0f} % of full runs; runtime per grasp "
               f"{_ms(res['runtime_s'])} s; queries {_ms(res['queries'])}; failed grasps: {res['failed_grasps']}."]
+    if res.get("variants"):
+        lines += ["", "## Every variant on the same scenes (full = the pick's grasp)", "",
+                  "| Variant | position RMSE (mm) | position, to the annotation's 3-D centre (mm) | orientation MAE (°) "
+                  "| no grasp |", "|---|---|---|---|---|"]
+        for v, m in res["variants"].items():
+            lines.append(f"| {v} | {_ms(m['pos'])} | {_ms(m['pos_centre'])} | {_ms(m['ori'])} | {m['no_grasp']} |")
     if res["k_sweep"]:
         lines += ["", "## Error and runtime against K (early stopping off)", "", "| K | NRMSE (×10²) | runtime (s) |",
                   "|---|---|---|"]
@@ -102,10 +122,12 @@ FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 @dataclass(frozen=True, kw_only=True)
 class Tile:
-    """One object's picture on the figure sheet and how its pick went (None: no pick)."""
+    """One object's picture on the figure sheet and how its pick went (None: no pick).
+    ``mark``, when given, is said in place of how the pick went (re-reasoning: how far the grasp moved)."""
 
     jpeg: bytes
     success: bool | None = None
+    mark: str = ""
 
 
 def annotate_overlay(jpeg: bytes, hint: SceneHint) -> bytes:
@@ -147,7 +169,7 @@ def _tile(name: str, tile: Tile, width: int) -> np.ndarray:
     label = np.full((LABEL_H, width, 3), LABEL_BGR, np.uint8)
     baseline = LABEL_H - 11
     cv2.putText(label, name, (10, baseline), FONT, 0.65, (255, 255, 255), 1, cv2.LINE_AA)  # drawn once
-    text = MARK_TEXT[tile.success]
+    text = tile.mark or MARK_TEXT[tile.success]
     (tw, _), _ = cv2.getTextSize(text, FONT, 0.55, 1)
     cv2.circle(label, (width - tw - 28, LABEL_H // 2), 8, MARK_BGR[tile.success], -1, cv2.LINE_AA)
     cv2.putText(label, text, (width - tw - 12, baseline), FONT, 0.55, MARK_BGR[tile.success], 1, cv2.LINE_AA)
