@@ -8,8 +8,11 @@ import pytest
 from tests.helpers.fuzz import run_cell_fuzz
 
 # Growth allowed per process over the run: the bounds hold it far below what an
-# unbounded ring, cache or queue took (hundreds of MB in 30 s).
-MAX_RSS_GROWTH_MB = 150
+# unbounded ring, cache or queue took (hundreds of MB in 30 s). The recorder's queue
+# in front of the disk may hold up to --max-queue-mb (1 GB): 30 s per key peaked at
+# 120 MB queued and 193 MB of growth.
+MAX_RSS_GROWTH_MB = {"recorder": 400}
+DEFAULT_MAX_GROWTH_MB = 150
 
 
 def check(figures, result, report) -> None:
@@ -22,7 +25,8 @@ def check(figures, result, report) -> None:
     assert figures.motions == 0
     assert all(n > 0 for n in figures.inputs.values())
     for name, before in figures.rss_mb_before.items():
-        assert figures.rss_mb_after[name] - before < MAX_RSS_GROWTH_MB, (name, before, figures.rss_mb_after[name])
+        bound = MAX_RSS_GROWTH_MB.get(name, DEFAULT_MAX_GROWTH_MB)
+        assert figures.rss_mb_after[name] - before < bound, (name, before, figures.rss_mb_after[name])
     assert result.status == "succeeded", result.reason
 
 

@@ -55,6 +55,12 @@ def record_parser() -> argparse.ArgumentParser:
                         "noisy camera frames; none no compression CPU, the biggest files; bench/bench_record.py)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C/SIGTERM)")
     p.add_argument("--no-recover", action="store_true", help="leave leftover .active files alone")
+    p.add_argument("--max-queue-mb", type=int, default=1024, metavar="MB",
+                   help="memory the queue in front of a slow disk may take; past it samples are dropped and counted "
+                        "(default: 1024)")
+    p.add_argument("--max-keys", type=int, default=4096, metavar="N",
+                   help="keys recorded at most (each one a channel); samples on new keys past it are dropped and "
+                        "counted (default: 4096)")
     add_zenoh_arguments(p)
     _add_common(p)
     return p
@@ -82,7 +88,8 @@ def _record(args: argparse.Namespace, argv: list[str]) -> int:
     output = args.output or Path(f"recording_{started:%Y%m%d_%H%M%S}{wk.MCAP_SUFFIX}")
     if not output.parent.is_dir():
         raise ConfigError(f"-o {output}: the folder {output.parent} does not exist (create it first)")
-    rec_config = RecorderConfig(keys=tuple(args.keys or [Keys(settings.prefix).everything()]), exclude=tuple(args.exclude))
+    rec_config = RecorderConfig(keys=tuple(args.keys or [Keys(settings.prefix).everything()]), exclude=tuple(args.exclude),
+                                max_queue_bytes=args.max_queue_mb * 1024 * 1024, max_keys=args.max_keys)
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"--duration {args.duration}: expected > 0 s")
     metadata = {

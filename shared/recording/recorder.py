@@ -159,7 +159,7 @@ class Recorder:
             count = getattr(self.stats, f"dropped_{why}") + 1
             setattr(self.stats, f"dropped_{why}", count)
         if count & (count - 1) == 0:  # the 1st, 2nd, 4th, 8th, ...: a flood logs a few lines, not one per sample
-            what = (f"{self.config.max_queue_bytes / 1e6:.0f} MB queued (the disk is too slow)" if why == "queue_full"
+            what = (f"{self.config.max_queue_bytes / 1e6:.0f} MB queued (the disk is too slow; --max-queue-mb)" if why == "queue_full"
                     else f"{self.config.max_keys} keys recorded already (--max-keys)")
             log.warning("recorder: dropped a sample on %s: %s; %d dropped so far", key, what, count)
 
