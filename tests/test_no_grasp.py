@@ -84,3 +84,16 @@ def test_a_fallback_guess_is_marked_in_json_and_overlay():
     seen = predict_grasp(rgb, oracle=ScriptedOracle(answers=[0] * 12))
     assert seen.guess == "" and not (np.abs(render_overlay(rgb, seen)[-3].astype(int) - GUESS_RGB).sum(axis=1)
                                      < 30).any()
+
+
+def test_the_arm_refuses_a_grasp_without_depth_and_reads_old_zeros_as_none():
+    from arm_agent.deproject import DeprojectionError, deproject
+    from shared.messages import FrameRef, Grasp, Header, Intrinsics, Pose
+
+    frame = FrameRef(camera="overhead", header=Header(), intrinsics=Intrinsics(fx=600.0, fy=600.0, cx=320.0, cy=240.0),
+                     T_world_camera=Pose(p=(0.5, 0.0, 1.2)), width=640, height=480)
+    with pytest.raises(DeprojectionError, match="no depth"):
+        deproject(Grasp(header=Header(), frame=frame, pixel=(320.0, 240.0), refined_pixel=(320.0, 240.0)))
+    old = Grasp(header=Header(), frame=frame, pixel=(320.0, 240.0), refined_pixel=(320.0, 240.0), depth_m=0.8,
+                p_camera=(0.0, 0.0, 0.0), p_world=(0.0, 0.0, 0.0))  # a grasp recorded before null
+    assert deproject(old).p_world[2] == pytest.approx(0.4, abs=1e-6)  # from the pixel at 0.8 m below the camera
