@@ -28,13 +28,21 @@ import zenoh
 
 from arm_agent.cycle import PickCycle
 from arm_agent.outbox import ArmOutbox
+from arm_agent.trust import MotionGuard, TrustConfig
 from arm_agent.workcell import Workcell, WorkcellConfig
 from shared.errors import ConfigError
+from shared.malformed import MalformedCounter
 from shared.messages import ArmCommand, ArmMode, CommandKind, Grasp
 
 _FORBIDDEN_IN_NAMES = set("/*$?# ")
 from shared.requester import RequestWatch
 from shared.session import AgentRuntime
+from shared.signing import BadSignature
+
+# Commands and grasps waiting for the sim thread. A pick takes seconds, so a
+# longer queue only holds a flood: past it they are dropped and counted
+# (a stop still halts at once: it goes through Halt before the queue).
+MAX_QUEUED = 64
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,6 +58,7 @@ class ArmConfig:
     sim_rate_hz: float = 40.0
     arm_rate_hz: float = 60.0
     idle_arm_rate_hz: float = 10.0
+    trust: TrustConfig = field(default_factory=TrustConfig)
 
     def __post_init__(self) -> None:
         if self.camera_prefix and _FORBIDDEN_IN_NAMES & set(self.camera_prefix):
@@ -135,8 +144,12 @@ class ArmAgent:
         self.keys = rt.keys
         self.workcell = workcell or Workcell(self.config.workcell)
         self.halt = Halt(rt.stop)
-        self.commands: queue.Queue[tuple[ArmCommand, int]] = queue.Queue()
-        self.grasps: queue.Queue[tuple[int, Grasp]] = queue.Queue()
+        self.guard = MotionGuard(self.config.trust)
+        # (command, stop stamp, why it is refused: "" = obey it)
+        self.commands: queue.Queue[tuple[ArmCommand, int, str]] = queue.Queue(maxsize=MAX_QUEUED)
+        self.grasps: queue.Queue[tuple[int, Grasp]] = queue.Queue(maxsize=MAX_QUEUED)
+        self.refused = MalformedCounter(rt.log, what="unauthenticated or excess message")
+        self.failed: BaseException | None = None  # what ended the sim loop, if anything did
         cfg = self.config
         self.outbox = ArmOutbox(rt, workcell=self.workcell, world=cfg.world, arm=cfg.arm,
                                 sim_rate_hz=cfg.sim_rate_hz, arm_rate_hz=cfg.arm_rate_hz,
@@ -161,8 +174,11 @@ class ArmAgent:
         self.outbox.model()
         self._thread = threading.Thread(target=self._loop, name="arm-sim", daemon=True)
         self._thread.start()
-        rt.log.info("arm %s ready in world %s: object %s, model %s", cfg.arm, cfg.world,
-                    self.workcell.object_name, self.workcell.model_id)
+        rt.log.info("arm %s ready in world %s: object %s, model %s; %s", cfg.arm, cfg.world,
+                    self.workcell.object_name, self.workcell.model_id, self.guard.describe())
+        if not (self.guard.enforce_commands and self.guard.enforce_grasps):
+            rt.log.warning("motion is not fully authenticated: anyone who can put on the bus can move this arm "
+                           "(give --command-key and --grasp-key)")
 
     def run(self) -> None:
         self.start()
@@ -187,13 +203,30 @@ class ArmAgent:
 
     # ---------------------------------------------------------------- Zenoh callbacks (quick)
 
-    def _on_command(self, _key: str, cmd: ArmCommand) -> None:
+    def _on_command(self, key: str, cmd: ArmCommand) -> None:
+        why = ""
+        try:
+            self.guard.check_command(cmd, arrived_wall_ns=time.time_ns())
+        except BadSignature as exc:
+            why = f"signature: {exc}"
+            self.refused.record(key, exc)
         if cmd.command == CommandKind.STOP:
             self.halt.trigger()
-        self.commands.put((cmd, self.halt.stamp()))
+        self._enqueue(self.commands, (cmd, self.halt.stamp(), why), key)
 
-    def _on_grasp(self, _key: str, grasp: Grasp) -> None:
-        self.grasps.put((time.time_ns(), grasp))
+    def _on_grasp(self, key: str, grasp: Grasp) -> None:
+        try:
+            self.guard.check_grasp(grasp)
+        except BadSignature as exc:  # never queued: a forged grasp must not even be refused as the real one's stand-in
+            self.refused.record(key, exc)
+            return
+        self._enqueue(self.grasps, (time.time_ns(), grasp), key)
+
+    def _enqueue(self, q: queue.Queue, item: tuple, key: str) -> None:
+        try:
+            q.put_nowait(item)
+        except queue.Full:
+            self.refused.record(key, RuntimeError(f"{MAX_QUEUED} already queued for the sim thread"))
 
     def _on_model_query(self, query: zenoh.Query) -> None:
         payload, encoding = self.outbox.model_reply
@@ -206,15 +239,31 @@ class ArmAgent:
             self.outbox.state(ArmMode.IDLE, force=True)
             while not self.rt.stop.is_set():
                 try:
-                    cmd, stamp = self.commands.get_nowait()
+                    cmd, stamp, why = self.commands.get_nowait()
                 except queue.Empty:
                     self.cycle.idle_tick(ArmMode.IDLE)
                     self.cycle.drain_stray_grasps()
                     continue
-                self._run_command(cmd, stamp)
-        except Exception:  # noqa: BLE001 - the sim thread logs and ends the agent instead of dying silently
+                self._run_caught(cmd, stamp, why)
+        except Exception as exc:  # noqa: BLE001 - the sim thread logs and ends the agent instead of dying silently
             self.rt.log.exception("the sim loop failed; stopping the arm agent")
+            self.failed = exc
             self.rt.stop.set()
+
+    def _run_caught(self, cmd: ArmCommand, stamp: int, why: str) -> None:
+        """Run one command; whatever it raises is logged (rate limited) and answered, and the agent goes on."""
+        if why:
+            if cmd.command in _PICKS:
+                self.cycle.publish_refused(cmd.request_id, why)
+            return
+        try:
+            self._run_command(cmd, stamp)
+        except Exception as exc:  # noqa: BLE001 - one command that fails must never end the agent
+            self.rt.errors.record(f"command {cmd.command}", f"command {cmd.command} {cmd.request_id} failed")
+            self.workcell.sim.hold_here()
+            if cmd.command in _PICKS:
+                self.cycle.publish_error(cmd.request_id, f"internal error ({type(exc).__name__}: {exc}); see the arm's log")
+            self._finish(cmd, ArmMode.ERROR)
 
     def _run_command(self, cmd: ArmCommand, stamp: int) -> None:
         halted = self.halt.token(stamp)

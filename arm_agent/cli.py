@@ -10,6 +10,7 @@ from arm_agent.objects import add_object_file, get_object, object_names, reset_n
 from arm_agent.objects.files import MESH_SUFFIXES, MJCF_SUFFIXES
 from arm_agent.room import SCENES
 from arm_agent.scene import robot_mjcf_path
+from arm_agent.trust import TrustConfig
 from arm_agent.workcell import WorkcellConfig
 from shared.cli_parser import CliParser
 from shared.errors import ConfigError, Stopped
@@ -54,6 +55,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scale of --object-mesh to metres (default: 1; 0.001 for millimetres)")
     g.add_argument("--grasp-timeout-s", type=float, default=60.0, metavar="S",
                    help="how long a pick waits for a grasp before it ends with 'timeout' (default: 60)")
+    t = parser.add_argument_group("signed motion (oracle-grasp keys make)")
+    t.add_argument("--command-key", action="append", default=[], metavar="OPERATOR.pub",
+                   help="a public key trusted to sign ArmCommands (repeatable); 'stop' is obeyed unsigned")
+    t.add_argument("--grasp-key", action="append", default=[], metavar="REASONER.pub",
+                   help="a public key trusted to sign Grasps (repeatable)")
+    t.add_argument("--unsigned", action="store_true",
+                   help="act on unsigned commands and grasps (a closed bench only: anyone on the bus can move the arm)")
+    t.add_argument("--command-max-age-s", type=float, default=300.0, metavar="S",
+                   help="a signed command older (or newer) than this by its wall clock is refused as a replay "
+                        "(default: 300; the machines' clocks must agree within it)")
     parser.add_argument("--list-objects", action="store_true",
                         help="print the object library, one name a line, and exit (for clients checking names)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
@@ -71,8 +82,10 @@ def config_from_args(args: argparse.Namespace) -> ArmConfig:
     object_name = _first_object(args)
     workcell = WorkcellConfig(seed=args.seed, object_name=object_name, realtime=args.realtime, speed=args.speed,
                               robot_mjcf=args.robot_mjcf, room=args.scene)
+    trust = TrustConfig(command_keys=tuple(args.command_key), grasp_keys=tuple(args.grasp_key),
+                        allow_unsigned=args.unsigned, command_max_age_s=args.command_max_age_s)
     return ArmConfig(world=args.world, arm=args.arm, workcell=workcell, grasp_timeout_s=args.grasp_timeout_s,
-                     camera_prefix=args.camera_prefix)
+                     camera_prefix=args.camera_prefix, trust=trust)
 
 
 def _first_object(args: argparse.Namespace) -> str:
@@ -105,12 +118,16 @@ def main(argv: list[str] | None = None) -> int:
         settings = settings_from_args(args)
         config = config_from_args(args)
         with AgentRuntime(role="arm", ident=config.arm, settings=settings) as rt:
-            ArmAgent(rt, config).run()
+            agent = ArmAgent(rt, config)
+            agent.run()
     except Stopped:
         return 0  # stopped before it was up: the log says so, like any stop
     except ConfigError as exc:
         print(f"oracle-grasp arm: error: {exc}", file=sys.stderr)
         return 2
+    if agent.failed is not None:  # non-zero, so that a service manager restarts the arm
+        print(f"oracle-grasp arm: stopped by an internal error: {agent.failed!r} (see the log above)", file=sys.stderr)
+        return 1
     return 0
 
 

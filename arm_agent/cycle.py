@@ -134,6 +134,9 @@ class PickCycle:
         self.outbox.state(ArmMode.STOPPED, force=True)
         return self.outbox.result(request_id, PickStatus.STOPPED, reason)
 
+    def publish_refused(self, request_id: str, reason: str) -> PickResult:
+        return self.outbox.result(request_id, PickStatus.REFUSED, reason)
+
     def publish_error(self, request_id: str, reason: str) -> PickResult:
         self.outbox.state(ArmMode.ERROR, force=True)
         return self.outbox.result(request_id, PickStatus.ERROR, reason)

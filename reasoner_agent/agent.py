@@ -26,6 +26,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -41,12 +42,14 @@ from reasoner_agent.pool import PoolConfig, PoolMember
 from reasoner_agent.prompts import Prompts, load_prompts
 from reasoner_agent.reasoning import Method, Outcome, reason_on_frame
 from reasoner_agent.requests import Pending, RequestQueue
-from reasoner_agent.rings import DEFAULT_RING, MAX_RING, FrameStore
+from reasoner_agent.rings import DEFAULT_RING, MAX_KEYS, MAX_RING, FrameStore
 from reasoner_agent.scene_hints import SceneHints
 from shared import codec
+from shared.bounded import BoundedDict
 from shared.errors import ConfigError
 from shared.messages import Grasp, GraspRequest, Header, RgbdFrame, replace
 from shared.pool_messages import ReasonerStatus
+from shared.signing import KeyFileError, load_signer, sign
 
 OVERLAY_ENCODING = "image/jpeg"
 
@@ -70,7 +73,8 @@ class ReasonerConfig:
     ``frame_wait_s``: how long a request waits for its frame (a sooner
     deadline cuts it). ``max_pending``: requests queued at most; more are
     answered failed (when the job in progress ends). ``scene_hints``: project the simulated
-    object's annotations into each frame (the annotation oracle only)."""
+    object's annotations into each frame (the annotation oracle only).
+    ``signing_key``: sign every Grasp (an arm that enforces signed grasps executes no other)."""
 
     cameras: tuple[str, ...] = ()
     continuous: bool = False
@@ -80,6 +84,7 @@ class ReasonerConfig:
     overlay: bool = True
     overlay_quality: int = 80
     scene_hints: bool = False
+    signing_key: str | None = None  # a private key file: every Grasp is signed with it (shared.signing)
     method: MethodConfig = field(default_factory=MethodConfig)
     pool: PoolConfig = field(default_factory=PoolConfig)
 
@@ -92,6 +97,9 @@ class ReasonerConfig:
             raise ConfigError(f"max_pending {self.max_pending}: expected 1..10000 requests")
         if not 1 <= self.overlay_quality <= 100:
             raise ConfigError(f"overlay_quality {self.overlay_quality}: expected 1..100")
+        if self.signing_key is not None and not Path(self.signing_key).is_file():
+            raise ConfigError(f"--signing-key {self.signing_key}: no such file (make one with: oracle-grasp keys make "
+                              "reasoner --out DIR)")
 
 
 class ReasonerAgent:
@@ -104,17 +112,22 @@ class ReasonerAgent:
         self.rt, self.oracle = rt, oracle
         self.config = config or ReasonerConfig()
         self.prompts = prompts or load_prompts()
+        try:
+            self.signer = load_signer(self.config.signing_key) if self.config.signing_key else None
+        except KeyFileError as exc:
+            raise ConfigError(str(exc)) from exc
         self.method = Method(oracle=oracle, prompts=self.prompts, config=self.config.method)
         self.frames = FrameStore(ring=self.config.frame_ring)
         self.hints = SceneHints(rt) if self.config.scene_hints else None
         self.log = rt.log
+        self.errors = rt.errors
         self.served = 0
         self.stopped_early = 0  # grasps whose run stopped early (the paper reports 89 %)
         self.requests = RequestQueue(max_pending=self.config.max_pending, log=rt.log)
-        self._latest: dict[str, tuple[str, bytes]] = {}  # camera -> (key, encoded Grasp)
+        self._latest: BoundedDict[str, tuple[str, bytes]] = BoundedDict(max_keys=MAX_KEYS)  # camera -> (key, Grasp)
         self._latest_lock = threading.Lock()
         self._seq = 0
-        self._seen: dict[str, int] = {}
+        self._seen: BoundedDict[str, int] = BoundedDict(max_keys=MAX_KEYS)
         self._count_lock = threading.Lock()  # seq, served, in flight, seen: shared by the workers
         self._in_flight: dict[int, str] = {}  # worker thread id -> request id
         self._workers: list[threading.Thread] = []
@@ -221,30 +234,37 @@ class ReasonerAgent:
 
     def _work(self) -> None:
         while not self.rt.stop.is_set():
-            self._answer_refused()
-            item, frame = self._next_job()
-            if item is None and frame is None:
-                continue
-            me = threading.get_ident()
             try:
-                if item is not None:
-                    with self._count_lock:
-                        self._in_flight[me] = item.request.request_id
-                    out = self._serve(item)
-                else:
-                    out = self._grasp(frame, request_id="", options=None, timings={}, deadline_ns=0)
-            except Exception as exc:  # noqa: BLE001 - a bug in one job must not stop the agent, and is answered
-                self.log.exception("reasoner: job failed")
-                request_id, camera = (item.request.request_id, item.request.camera) if item else ("", frame.camera)
-                error = f"internal error in the reasoner ({type(exc).__name__}: {exc}); see its log"
-                out = (self._failed(None, request_id, error, {}, camera=camera), None, None)
-            try:
-                self._publish(*out)
-            except zenoh.ZError as exc:
-                self.log.error("reasoner: could not publish grasp %r: %s", out[0].request_id, exc)
-            finally:
+                self._work_once()
+            except Exception:  # noqa: BLE001 - a worker never dies: a dead worker left every later pick waiting
+                self.errors.record("worker", "reasoner: a job failed outside its answer")
+                self.rt.stop.wait(0.1)  # a failure that repeats must not spin a core
+
+    def _work_once(self) -> None:
+        self._answer_refused()
+        item, frame = self._next_job()
+        if item is None and frame is None:
+            return
+        me = threading.get_ident()
+        try:
+            if item is not None:
                 with self._count_lock:
-                    self._in_flight.pop(me, None)
+                    self._in_flight[me] = item.request.request_id
+                out = self._serve(item)
+            else:
+                out = self._grasp(frame, request_id="", options=None, timings={}, deadline_ns=0)
+        except Exception as exc:  # noqa: BLE001 - a bug in one job must not stop the agent, and is answered
+            self.errors.record("job", "reasoner: job failed")
+            request_id, camera = (item.request.request_id, item.request.camera) if item else ("", frame.camera)
+            error = f"internal error in the reasoner ({type(exc).__name__}: {exc}); see its log"
+            out = (self._failed(None, request_id, error, {}, camera=camera), None, None)
+        try:
+            self._publish(*out)
+        except zenoh.ZError as exc:
+            self.log.error("reasoner: could not publish grasp %r: %s", out[0].request_id, exc)
+        finally:
+            with self._count_lock:
+                self._in_flight.pop(me, None)
 
     def _answer_refused(self) -> None:
         while (req := self.requests.pop_refused()) is not None:
@@ -330,6 +350,8 @@ class ReasonerAgent:
         key = self.rt.keys.grasp(cam)
         if grasp.request_id:  # the attempt won last: the requester may have asked again meanwhile
             grasp = replace(grasp, attempt=self.pool.finish(grasp.request_id))
+        if self.signer is not None:
+            grasp = sign(grasp, self.signer)
         payload = codec.encode(grasp)
         # Counted before the put: a client that has the grasp sees it counted.
         with self._count_lock:

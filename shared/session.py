@@ -27,7 +27,7 @@ import zenoh
 from shared import codec
 from shared.errors import ConfigError, Stopped
 from shared.keys import DEFAULT_PREFIX, Keys
-from shared.malformed import MalformedCounter
+from shared.malformed import ErrorLog, MalformedCounter
 
 M = TypeVar("M")
 MODES = ("peer", "client", "router")
@@ -42,16 +42,17 @@ CELL_RETRY = {"period_init_ms": 100, "period_max_ms": 250, "period_increase_fact
 class ZenohSettings:
     """How an agent joins the bus. ``connect``/``listen`` are Zenoh endpoints
     (``tcp/127.0.0.1:7447``); ``config_file`` is a Zenoh JSON5 config applied
-    first, the flags override it."""
+    first; a flag overrides it only when given (``mode`` None: the file's mode,
+    else peer)."""
 
-    mode: str = "peer"
+    mode: str | None = None
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     config_file: str | None = None
     prefix: str = DEFAULT_PREFIX
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
+        if self.mode is not None and self.mode not in MODES:
             raise ConfigError(f"--mode {self.mode!r}: expected one of {list(MODES)}")
         for ep in self.connect:
             check_endpoint(ep, listen=False)
@@ -91,20 +92,22 @@ def explain_zenoh_error(exc: Exception, settings: ZenohSettings) -> str:
         busy = [ep for ep in settings.listen if re.search(rf"\b{re.escape(ep.rsplit(':', 1)[-1])}\b", text)]
         port = busy[0].rsplit(":", 1)[-1] if busy else "the listen port"
         return f"port {port} is in use (another router?): stop it or --listen on another port"
-    return f"cannot open a Zenoh session ({settings.mode}, connect={list(settings.connect)}, " \
+    mode = settings.mode or (f"mode of {settings.config_file}" if settings.config_file else "peer")
+    return f"cannot open a Zenoh session ({mode}, connect={list(settings.connect)}, " \
            f"listen={list(settings.listen)}): {text}"
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     """The shared Zenoh flags of every agent."""
     g = parser.add_argument_group("zenoh")
-    g.add_argument("--mode", choices=MODES, default="peer", help="Zenoh mode (default: peer; client needs --connect)")
+    g.add_argument("--mode", choices=MODES, default=None,
+                   help="Zenoh mode (default: the --config file's, else peer; client needs --connect)")
     g.add_argument("--connect", "-e", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable); turns multicast scouting off")
     g.add_argument("--listen", "-l", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
     g.add_argument("--config", dest="zenoh_config", metavar="FILE.json5",
-                   help="Zenoh config file (JSON5); the flags above override it (see deploy/)")
+                   help="Zenoh config file (JSON5); a flag given overrides it, one not given leaves it (see deploy/)")
     g.add_argument("--prefix", default=DEFAULT_PREFIX, help=f"key expression prefix of the cell (default: {DEFAULT_PREFIX})")
 
 
@@ -127,7 +130,8 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
             raise ConfigError(f"--config {settings.config_file}: {exc}") from exc
     else:
         conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps(settings.mode))
+    if settings.mode is not None or not settings.config_file:
+        conf.insert_json5("mode", json.dumps(settings.mode or "peer"))
     if settings.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
     if settings.listen:
@@ -136,12 +140,23 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
         # Explicit endpoints mean a planned deployment: multicast scouting would
         # only add surprise peers (and is blocked on many cell networks anyway).
         conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("connect/retry", json.dumps(CELL_RETRY))
-    if settings.mode == "client":
+    if _unset(conf, "connect/retry"):  # a file's own retry settings are kept
+        conf.insert_json5("connect/retry", json.dumps(CELL_RETRY))
+    if config_mode(conf) == "client" and _unset(conf, "connect/timeout_ms"):
         # Short attempts, retried by open_session, so that a client started
         # before its router waits for it and still answers Ctrl-C.
         conf.insert_json5("connect/timeout_ms", str(CLIENT_ATTEMPT_MS))
     return conf
+
+
+def config_mode(conf: zenoh.Config) -> str:
+    """The mode a config opens in (Zenoh's own default: peer)."""
+    mode = json.loads(conf.get_json("mode"))
+    return mode if isinstance(mode, str) else "peer"
+
+
+def _unset(conf: zenoh.Config, path: str) -> bool:
+    return json.loads(conf.get_json(path)) is None
 
 
 def open_session(settings: ZenohSettings, *, stop: threading.Event | None = None,
@@ -150,16 +165,18 @@ def open_session(settings: ZenohSettings, *, stop: threading.Event | None = None
     log = log or logging.getLogger("oracle.session")
     attempt = 0
     while True:
+        conf = build_config(settings)
         try:
-            return zenoh.open(build_config(settings))
+            return zenoh.open(conf)
         except zenoh.ZError as exc:
             attempt += 1
-            if settings.mode != "client" or stop is None:
+            if config_mode(conf) != "client" or stop is None:
                 raise ConfigError(explain_zenoh_error(exc, settings)) from exc
+            where = ", ".join(settings.connect) or f"the endpoints of {settings.config_file}"
             if attempt == 1:
-                log.warning("waiting for a router at %s (start one with: oracle-grasp router)", ", ".join(settings.connect))
+                log.warning("waiting for a router at %s (start one with: oracle-grasp router): %s", where, exc)
             if stop.wait(0.1):
-                raise Stopped(f"stopped while waiting for a router at {', '.join(settings.connect)}") from exc
+                raise Stopped(f"stopped while waiting for a router at {where}") from exc
 
 
 class AgentRuntime:
@@ -178,6 +195,7 @@ class AgentRuntime:
         self.log = logging.getLogger(f"oracle.{role}")
         self.stop = threading.Event()
         self.malformed = MalformedCounter(self.log)
+        self.errors = ErrorLog(self.log)
         self._given_session = session
         self._handle_signals = handle_signals
         self._declared: list[Any] = []
@@ -191,10 +209,12 @@ class AgentRuntime:
             self.session = self._given_session or open_session(self.settings, stop=self.stop, log=self.log)
             # Tracked like every entity: a borrowed session outlives us, our token must not.
             self.declare(self.session.liveliness().declare_token(self.keys.alive(self.role, self.ident)))
+            self.declare(self.session.info.declare_transport_events_listener(self._on_transport, history=False))
         except BaseException:
             self._close()
             raise
-        self.log.info("%s %s on the bus (mode %s, zid %s)", self.role, self.ident, self.settings.mode, self.session.zid())
+        self.log.info("%s %s on the bus (mode %s, zid %s)", self.role, self.ident,
+                      config_mode(build_config(self.settings)), self.session.zid())
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -271,6 +291,17 @@ class AgentRuntime:
         return self.stop.wait(timeout_s)
 
     # ------------------------------------------------------------------ lifecycle
+
+    def _on_transport(self, event: Any) -> None:
+        """Log each session with a router or peer lost and (re)gained: what an operator needs after a link
+        or router outage (samples sent meanwhile are lost; declarations come back by themselves)."""
+        peer = f"{event.transport.whatami} {event.transport.zid}"
+        if event.kind != zenoh.SampleKind.DELETE:
+            self.log.info("%s %s: session with %s up", self.role, self.ident, peer)
+        elif str(event.transport.whatami) == "client":  # a router sees its clients come and go: no alarm
+            self.log.info("%s %s: %s left", self.role, self.ident, peer)
+        else:
+            self.log.warning("%s %s: lost the session with %s; reconnecting", self.role, self.ident, peer)
 
     def _install_signals(self) -> None:
         if not self._handle_signals or threading.current_thread() is not threading.main_thread():

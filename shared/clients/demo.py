@@ -234,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
             for i in range(args.cells):
                 names = workcell_names(i, args.cells)
                 clients.append(WorkcellClient(rt, arm=names.arm, world=names.world, camera=names.camera,
-                                              watchdog=group.check))
+                                              watchdog=group.check, signer=group.signer))
             for client in clients:
                 client.latest_state(timeout_s=60)
             say(f"cell up in {time.monotonic() - start:.1f} s (router {group.endpoint}); {plural(args.picks, 'pick')}"

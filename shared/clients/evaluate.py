@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with ProcessGroup(specs=workcell_specs(opts), log_dir=opts.log_dir) as group, \
                 AgentRuntime(role="eval", settings=group.settings, handle_signals=False) as rt:
-            client = WorkcellClient(rt, watchdog=group.check)
+            client = WorkcellClient(rt, watchdog=group.check, signer=group.signer)
             client.latest_state(timeout_s=60)
             client.wait_camera_frame()
             progress = Progress(total=len(objects) * args.trials * (len(extra) + 1))
