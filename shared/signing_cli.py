@@ -11,12 +11,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+from shared.cli_parser import CliParser
 from shared.keys import NAME_RULE, is_name
 from shared.signing import KeyFileError, key_id, load_public_key, make_key_pair
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="oracle-grasp keys", description=(
+    parser = CliParser(prog="oracle-grasp keys", description=(
         "Keys for signed motion: the arm executes only ArmCommands signed by an operator key and Grasps signed "
         "by a reasoner key it trusts (oracle-grasp arm --command-key/--grasp-key)."))
     sub = parser.add_subparsers(dest="action", required=True)
