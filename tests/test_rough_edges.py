@@ -77,7 +77,7 @@ def test_a_taken_port_says_so_without_source_paths(zenoh_router):
 
 def test_every_agent_stops_the_same_way_before_its_router_is_up(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"  # nobody listens there
-    agents = {"arm": ["arm"], "camera": ["camera"], "reasoner": ["reasoner"],
+    agents = {"arm": ["arm", "--unsigned"], "camera": ["camera"], "reasoner": ["reasoner"],
               "recorder": ["record", "-o", str(tmp_path / "r.mcap")]}
     procs = {role: subprocess.Popen([sys.executable, "-m", "shared.cli", argv[0], "--mode", "client", "--connect",
                                      endpoint, *argv[1:]], cwd=REPO, env=agent_env(), stdout=subprocess.PIPE,
