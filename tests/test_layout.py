@@ -92,9 +92,7 @@ def test_the_oracle_names_come_from_one_place():
 
 # Test modules that still import another test module's helpers: each is to move into tests/helpers/.
 NOT_YET_MOVED = {
-    "tests/test_object_files.py": {"tests.test_pick"},
     "tests/test_pool.py": {"tests.test_arm_agent", "tests.test_reasoner_agent"},
-    "tests/test_pool_failover.py": {"tests.test_pool", "tests.test_reasoner_agent"},
 }
 
 

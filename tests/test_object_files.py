@@ -127,7 +127,7 @@ def test_unknown_scanned_object_lists_the_library():
 
 
 def _truth_pick(name: str, seed: int):
-    from tests.test_pick import pick, ready_workcell, truth_grasp
+    from tests.helpers.workcells import pick, ready_workcell, truth_grasp
 
     cell = ready_workcell(name, seed=seed)
     return pick(cell, truth_grasp(cell))

@@ -14,34 +14,15 @@ from arm_agent.deproject import DeprojectionError, deproject
 from arm_agent.ik import wrap_angle
 from arm_agent.objects import object_names
 from arm_agent.pick_plan import PickConfig, grasp_height, plan_pick
-from arm_agent.safety import Expectation, GraspRefused, vet
+from arm_agent.safety import GraspRefused, vet
 from arm_agent.scene import OBJECT_BODY, TABLE_TOP_Z
-from arm_agent.truth import annotated_grasp, camera_frame, object_extent, off_object_point
+from arm_agent.truth import camera_frame, object_extent, off_object_point
 from arm_agent.workcell import Workcell, WorkcellConfig
 from arm_agent.world import OBSERVE_Q
 from shared.messages import replace
 from shared.projection import camera_to_world
 from tests.helpers.mesh_panda import write_mesh_panda
-
-EXPECT = Expectation(request_id="t", not_before_ns=0)
-
-
-def ready_workcell(name: str, seed: int) -> Workcell:
-    workcell = Workcell(WorkcellConfig(seed=seed, object_name=name, realtime=0))
-    assert workcell.at_observe() or workcell.run(workcell.plan_observe()).completed
-    return workcell
-
-
-def truth_grasp(workcell: Workcell, *, offset_world: np.ndarray | None = None):
-    ann = workcell.world.annotations_world()[0]
-    return annotated_grasp(workcell.world.model, workcell.world.data, center_world=np.array(ann.center),
-                           axis_world=np.array(ann.axis), request_id="t", offset_world=offset_world)
-
-
-def pick(workcell: Workcell, grasp):
-    point = vet(grasp, expect=EXPECT, workspace=workcell.workspace, arrived_wall_ns=time.time_ns())
-    return workcell.run_pick(workcell.plan_pick(point))
-
+from tests.helpers.workcells import EXPECT, pick, ready_workcell, truth_grasp
 
 def off_object_offset(workcell: Workcell) -> np.ndarray:
     """From the annotation to a table spot 5 cm clear of the object, across the grasp axis."""

@@ -19,6 +19,7 @@ from shared.messages import Grasp, Header
 from shared.pool_messages import GraspClaim, PoolBid, ReasonerStatus
 from shared.session import AgentRuntime
 from tests.helpers.inbox import Inbox
+from tests.helpers.pool import wait_members
 from tests.test_reasoner_agent import HANDLE, KEYS, deliver_frame, frame_msg, put, request_msg
 
 
@@ -112,15 +113,6 @@ def pool_of(settings, count: int, *, capacity: int = 1, delay_s: float = 0.3):
             config = ReasonerConfig(method=MethodConfig(max_in_flight=4), pool=PoolConfig(capacity=capacity))
             agents.append(stack.enter_context(ReasonerAgent(rt, oracle, config=config)))
         yield agents
-
-
-def wait_members(session, count: int, *, timeout_s: float = 60.0) -> None:
-    """Until ``count`` reasoners' pool tokens are up (processes start slowly on a loaded machine)."""
-    tokens = Inbox(session, KEYS.pool_member("*"), liveliness=True)
-    deadline, seen = time.monotonic() + timeout_s, set()
-    while len(seen) < count:
-        seen.add(tokens.get(timeout_s=max(0.01, deadline - time.monotonic()))[0])
-    tokens.close()
 
 
 def test_each_request_is_served_once_and_the_load_is_shared(client_settings, client_session):

@@ -15,13 +15,15 @@ import pytest
 
 from reasoner_agent.oracles.fakes.server import FakeLmmServer
 from shared.clients.synthetic import SyntheticWorkcell
+from shared.keys import Keys
 from shared.messages import Grasp
 from shared.pool_messages import GraspClaim
 from shared.session import AgentRuntime
 from tests.helpers.inbox import Inbox
+from tests.helpers.pool import wait_members
 from tests.helpers.processes import REPO, agent_env
-from tests.test_pool import wait_members
-from tests.test_reasoner_agent import KEYS
+
+KEYS = Keys()
 
 
 @contextmanager
