@@ -3,8 +3,10 @@ SimStates per world.
 
 Messages arrive on a Zenoh thread faster than ORACLE-Grasp (seconds per
 grasp) consumes them. A ring never queues: each key keeps its ``ring`` most
-recent messages and drops the oldest, so memory is bounded by keys × ring ×
-message size whatever the stream rate. The ring (not just the latest) lets a
+recent messages and drops the oldest, and at most ``max_keys`` keys are held
+(the one heard from longest ago goes: names come off the wire, and 300 new
+camera names once grew the reasoner by 87 MB), so memory is bounded by
+keys × ring × message size whatever the stream rate or the names sent. The ring (not just the latest) lets a
 request take "the first frame with stamp >= not_before", the frame taken
 right after the arm settled, even when newer ones came in since, and a hint
 take "the state at the frame's stamp", not a later one. Messages stay
@@ -19,11 +21,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
+from shared.bounded import BoundedDict
 from shared.messages import RgbdFrame
 from shared.scene_state import state_at
 
 DEFAULT_RING = 4
 MAX_RING = 64
+MAX_KEYS = 16  # cameras (or worlds) held at once
 M = TypeVar("M")
 
 
@@ -40,12 +44,12 @@ class StampedRings(Generic[M]):
     """Per-key rings of messages with a ``header.stamp_ns``. Thread-safe; ``put``
     is quick (a deque append under a lock)."""
 
-    def __init__(self, *, ring: int = DEFAULT_RING, key_of: Callable[[M], str]) -> None:
+    def __init__(self, *, ring: int = DEFAULT_RING, key_of: Callable[[M], str], max_keys: int = MAX_KEYS) -> None:
         if not 1 <= ring <= MAX_RING:
             raise ValueError(f"ring {ring}: expected 1..{MAX_RING} messages per key")
         self._ring = ring
         self._key_of = key_of
-        self._rings: dict[str, deque[M]] = {}
+        self._rings: BoundedDict[str, deque[M]] = BoundedDict(max_keys=max_keys)
         self._cond = threading.Condition()
         self._received = 0
 
@@ -54,7 +58,8 @@ class StampedRings(Generic[M]):
             key = self._key_of(msg)
             ring = self._rings.get(key)
             if ring is None:
-                ring = self._rings[key] = deque(maxlen=self._ring)
+                ring = deque(maxlen=self._ring)
+            self._rings[key] = ring  # (re)set: the key heard from last is kept longest
             ring.append(msg)
             self._received += 1
             self._cond.notify_all()

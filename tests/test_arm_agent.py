@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from arm_agent.agent import ArmAgent, ArmConfig
+from arm_agent.trust import TrustConfig
 from arm_agent.limits import ArmLimits
 from arm_agent.pick_plan import PickConfig
 from arm_agent.planner import Planner
@@ -36,6 +37,7 @@ from shared.messages import (
 )
 from shared.projection import camera_to_world
 from shared.session import AgentRuntime
+from tests.helpers.fuzz import body_of
 from tests.helpers.inbox import Inbox
 from tests.helpers.mesh_panda import write_mesh_panda
 
@@ -90,12 +92,14 @@ class BusReasoner:
 def make_agent(settings, *, prepare=None, **workcell_changes) -> tuple[AgentRuntime, ArmAgent]:
     """An agent on its own session; ``prepare(cell)`` may alter the cell before the agent starts."""
     timeout = workcell_changes.pop("grasp_timeout_s", 5.0)
+    trust = workcell_changes.pop("trust", TrustConfig())
     workcell_config = WorkcellConfig(object_name="cardboard box", seed=3, realtime=0, **workcell_changes)
     workcell = Workcell(workcell_config)
     if prepare is not None:
         prepare(workcell)
     rt = AgentRuntime(role="arm", ident=ARM, settings=settings).__enter__()
-    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, workcell=workcell_config, grasp_timeout_s=timeout), workcell=workcell)
+    agent = ArmAgent(rt, ArmConfig(world=WORLD, arm=ARM, workcell=workcell_config, grasp_timeout_s=timeout, trust=trust),
+                     workcell=workcell)
     agent.start()
     return rt, agent
 
@@ -233,7 +237,7 @@ REFUSALS = {
     "request": lambda r, q: r.grasp_for(q, request_id="someone-else"),
     "stale": _stale,
     "status": lambda r, q: replace(r.grasp_for(q), status="failed", error="oracle unreachable"),
-    "depth": lambda r, q: replace(r.grasp_for(q), depth_m=float("nan")),
+    "depth": lambda r, q: replace(r.grasp_for(q), depth_m=0.0),  # NaN never gets this far: a schema error
     "workspace": lambda r, q: r.grasp_for(q, offset_world=np.array([0.0, 0.45, 0.0])),
     "under the table": _under_table,
 }
@@ -386,7 +390,7 @@ def test_cli_process_serves_the_cell_and_stops_on_sigterm(zenoh_router, client_s
     robot = write_mesh_panda(tmp_path)  # --robot-mjcf: a mesh model in place of the bundled one
     proc = subprocess.Popen(
         [sys.executable, "-m", "arm_agent", "--mode", "client", "--connect", zenoh_router.endpoint,
-         "--realtime", "0", "--object", "kettle", "--seed", "4", "--robot-mjcf", str(robot)],
+         "--realtime", "0", "--object", "kettle", "--seed", "4", "--robot-mjcf", str(robot), "--unsigned"],
         cwd=REPO, env=agent_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -414,12 +418,94 @@ def test_cli_rejects_an_unknown_object() -> None:
 def test_cli_runs_in_real_time_by_default_and_as_fast_as_possible_with_realtime_0(tmp_path) -> None:
     from arm_agent.cli import build_parser, config_from_args
 
-    default = config_from_args(build_parser().parse_args([]))
+    default = config_from_args(build_parser().parse_args(["--unsigned"]))
     assert default.workcell.realtime == 1.0 and default.workcell.robot_mjcf is None
     robot = write_mesh_panda(tmp_path)
     fast = config_from_args(build_parser().parse_args(
-        ["--realtime", "0", "--speed", "0.3", "--object", "mug", "--robot-mjcf", str(robot)]))
+        ["--realtime", "0", "--speed", "0.3", "--object", "mug", "--robot-mjcf", str(robot), "--unsigned"]))
     assert (fast.workcell.realtime, fast.workcell.speed, fast.workcell.object_name) == (0.0, 0.3, "mug")
     assert fast.workcell.robot_mjcf == str(robot)
     with pytest.raises(SystemExit):  # argparse names the missing file and what the model needs
         build_parser().parse_args(["--robot-mjcf", str(tmp_path / "none.xml")])
+
+
+def test_cli_asks_for_keys_or_unsigned(capsys) -> None:
+    from arm_agent.cli import main
+
+    assert main([]) == 2
+    assert "--command-key" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- hostile input
+
+
+def test_the_arm_goes_on_after_hostile_commands_and_grasps(bus, client_session) -> None:
+    agent, reasoner, results, _states, trajectories = bus
+    client_session.put(KEYS.arm_command(ARM), body_of(ArmCommand(header=Header.now(), command="pick"), camera=""))
+    command(client_session, "pick", request_id="h1", camera="overhead")
+    _, request, _ = reasoner.requests.get(timeout_s=30)
+    for angle in (float("nan"), float("inf"), 1e308):
+        client_session.put(KEYS.grasp("overhead"), body_of(reasoner.grasp_for(request), angle_rad=angle))
+    assert result_for(results, "h1").status == "timeout"  # none of them was taken for an answer
+    assert agent._thread.is_alive() and agent.rt.malformed.total() >= 4
+    with pytest.raises(Exception):
+        trajectories.get(timeout_s=0.5)  # and none moved the arm
+
+
+def test_a_command_that_fails_is_answered_and_the_arm_goes_on(bus, client_session, monkeypatch) -> None:
+    agent, reasoner, results, _states, _traj = bus
+
+    def broken(cmd, halted):
+        raise np.linalg.LinAlgError("SVD did not converge")
+
+    monkeypatch.setattr(agent.cycle, "pick", broken)
+    command(client_session, "pick", request_id="boom", camera="overhead")
+    result = result_for(results, "boom")
+    assert result.status == "error" and "SVD did not converge" in result.reason
+    monkeypatch.undo()
+    command(client_session, "reset", object_name="mug", seed=2)
+    command(client_session, "pick", request_id="after", camera="overhead")
+    _, request, _ = reasoner.requests.get(timeout_s=30)
+    client_session.put(KEYS.grasp("overhead"), codec.encode(reasoner.grasp_for(request)))
+    assert result_for(results, "after").status in ("succeeded", "failed")
+    assert agent.failed is None
+
+
+def test_a_fatal_sim_error_is_kept_for_a_non_zero_exit(client_settings, client_session) -> None:
+    with agent_bus(client_settings, client_session) as (agent, *_):
+        def broken(_mode):
+            raise RuntimeError("the sim broke")
+
+        agent.cycle.idle_tick = broken
+        assert agent.rt.stop.wait(10)
+        assert isinstance(agent.failed, RuntimeError)
+
+
+def test_an_arm_that_trusts_keys_moves_only_on_their_signatures(client_settings, client_session, tmp_path) -> None:
+    from shared.signing import Signer, load_signer, make_key_pair, sign
+
+    make_key_pair("operator", tmp_path)
+    make_key_pair("reasoner", tmp_path)
+    trust = TrustConfig(command_keys=(str(tmp_path / "operator.pub"),), grasp_keys=(str(tmp_path / "reasoner.pub"),),
+                        allow_unsigned=False)
+    operator, reasoner_key, forger = load_signer(tmp_path / "operator.key"), load_signer(tmp_path / "reasoner.key"), \
+        Signer.generate()
+
+    def signed_command(name: str, signer, **fields) -> None:
+        msg = sign(ArmCommand(header=Header.now(), command=name, **fields), signer)
+        client_session.put(KEYS.arm_command(ARM), codec.encode(msg), encoding=codec.zenoh_encoding(msg))
+
+    with agent_bus(client_settings, client_session, trust=trust) as (agent, reasoner, results, _states, trajectories):
+        command(client_session, "pick", request_id="unsigned", camera=CAMERA)
+        assert result_for(results, "unsigned").reason.startswith("signature: unsigned")
+        signed_command("pick", forger, request_id="forged", camera=CAMERA)
+        assert "not trusted" in result_for(results, "forged").reason
+        signed_command("pick", operator, request_id="signed", camera=CAMERA)
+        _, request, _ = reasoner.requests.get(timeout_s=30)
+        real = reasoner.grasp_for(request)
+        put_grasp(client_session, real)  # unsigned: dropped, never executed
+        put_grasp(client_session, sign(real, forger))  # a forged signature: dropped too
+        put_grasp(client_session, sign(real, reasoner_key))
+        assert result_for(results, "signed").status == "succeeded"
+        assert agent.refused.total() >= 4
+

@@ -19,13 +19,18 @@ from shared.messages import (
 from shared.requester import RequestWatch
 from shared.scene_state import WorldSnapshot
 from shared.session import AgentRuntime
+from shared.signing import Signer, sign
 from shared.sim_models import SimModels
 
 
-def put_command(rt: AgentRuntime, *, arm: str, command: str, **fields: Any) -> ArmCommand:
-    """Build an ``ArmCommand`` and put it on ``arm/{arm}/command``: every client's commands go
-    through here, so whatever a command must carry to be obeyed is added in one place."""
+def put_command(rt: AgentRuntime, *, arm: str, command: str, signer: Signer | None = None,
+                **fields: Any) -> ArmCommand:
+    """Build an ``ArmCommand``, sign it with ``signer`` (the operator's key; an arm that enforces
+    signed commands obeys no other) and put it on ``arm/{arm}/command``: every client's commands
+    go through here, so whatever a command must carry to be obeyed is added in one place."""
     cmd = ArmCommand(header=Header.now(), command=command, **fields)
+    if signer is not None:
+        cmd = sign(cmd, signer)
     rt.put(rt.keys.arm_command(arm), cmd)
     return cmd
 
@@ -77,11 +82,14 @@ class _Mailbox:
 
 
 class WorkcellClient:
-    """Commands the arm, asks the reasoner, and waits for their answers."""
+    """Commands the arm, asks the reasoner, and waits for their answers. ``signer``
+    (the operator's key) signs every command; an arm that enforces signed
+    commands obeys no other."""
 
     def __init__(self, rt: AgentRuntime, *, arm: str = "panda", world: str = "cell", camera: str = "overhead",
-                 watchdog: Callable[[], None] = lambda: None) -> None:
+                 watchdog: Callable[[], None] = lambda: None, signer: Signer | None = None) -> None:
         self.rt, self.arm, self.world, self.camera = rt, arm, world, camera
+        self.signer = signer
         self.models = SimModels(rt, fetch_timeout_s=10.0)
         self._watchdog = watchdog
         self.results, self.grasps, self.states, self.arm_states = (_Mailbox(watchdog) for _ in range(4))
@@ -121,7 +129,7 @@ class WorkcellClient:
             return self._viz
 
     def command(self, command: str, **fields: Any) -> ArmCommand:
-        return put_command(self.rt, arm=self.arm, command=command, **fields)
+        return put_command(self.rt, arm=self.arm, command=command, signer=self.signer, **fields)
 
     def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
         """The model the world serves now; raises StepTimeout when it does not answer in ``timeout_s``."""

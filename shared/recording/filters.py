@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import zenoh
 
+from shared.bounded import BoundedDict
 from shared.errors import ConfigError
 
 
@@ -40,13 +41,17 @@ class KeyFilter:
         return included and not any(expr.intersects(key) for expr in self._exclude)
 
 
+OWNER_CACHE = 4096
+
+
 class FirstMatch:
     """Overlapping subscriptions deliver a sample once each: the first
     expression that matches a key owns it, the others let it pass."""
 
     def __init__(self, exprs: tuple[str, ...]) -> None:
         self._exprs = parse_key_expressions(exprs, what="key")
-        self._owner: dict[str, int] = {}
+        # A cache (an evicted key is looked up again): keys come off the wire, so it is bounded.
+        self._owner: BoundedDict[str, int] = BoundedDict(max_keys=OWNER_CACHE)
 
     def owns(self, index: int, key: str) -> bool:
         """Whether subscription ``index`` (into ``exprs``) handles ``key``."""
