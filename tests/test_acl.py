@@ -22,13 +22,16 @@ def pki(tmp_path_factory) -> Path:
 def secured(pki):
     endpoint = f"tls/127.0.0.1:{free_port()}"
     router = start_secured_router(pki, endpoint)
-    sessions = {role: open_session(ZenohSettings(connect=(endpoint,), config_file=str(pki / f"{role}.json5")))
-                for role in ROLES}
-    yield {**sessions, "endpoint": endpoint}
-    for s in sessions.values():
-        s.close()
-    router.terminate()
-    router.wait(10)
+    sessions = {}
+    try:
+        for role in ROLES:
+            sessions[role] = open_session(ZenohSettings(connect=(endpoint,), config_file=str(pki / f"{role}.json5")))
+        yield {**sessions, "endpoint": endpoint}
+    finally:  # the router goes even when a session could not open
+        for s in sessions.values():
+            s.close()
+        router.terminate()
+        router.wait(10)
 
 
 @pytest.mark.parametrize("key, allowed_role", [
