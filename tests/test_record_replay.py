@@ -11,6 +11,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 
 from shared import codec
+from shared.keys import Keys
 from shared.messages import ArmState, Header
 from shared.recording import well_known as wk
 from shared.recording.recorder import publish_time_ns
@@ -28,7 +29,8 @@ def cell_samples() -> list[Sample]:
             "oracle.Grasp": "oracle/grasp/overhead", "oracle.ArmState": "oracle/arm/panda/state",
             "oracle.Trajectory": "oracle/arm/panda/trajectory", "oracle.PickResult": "oracle/arm/panda/result",
             "oracle.ArmCommand": "oracle/arm/panda/command", "oracle.SimState": "oracle/sim/cell/state",
-            "oracle.SimModel": "oracle/sim/cell/model"}
+            "oracle.SimModel": "oracle/sim/cell/model", "oracle.PoolBid": Keys().pool_bid("overhead"),
+            "oracle.GraspClaim": Keys().pool_claim("overhead"), "oracle.ReasonerStatus": Keys().pool_status("r")}
     samples: list[Sample] = []
     for i, msg in enumerate(all_messages()):
         samples.append((keys[msg.SCHEMA], codec.encode(msg), codec.zenoh_encoding(msg)))
