@@ -151,7 +151,9 @@ def test_deprojection_refuses_a_point_that_does_not_match_its_frame() -> None:
     with pytest.raises(DeprojectionError, match="does not match its frame"):
         deproject(replace(grasp, p_world=moved))
     with pytest.raises(DeprojectionError, match="invalid depth"):
-        deproject(replace(grasp, depth_m=-0.2))
+        deproject(replace(grasp, depth_m=0.0))  # a negative depth is already a schema error
+    with pytest.raises(DeprojectionError, match="no depth"):
+        deproject(replace(grasp, depth_m=None))
 
 
 def test_camera_frame_round_trip() -> None:
