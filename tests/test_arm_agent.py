@@ -256,7 +256,7 @@ def test_refused_grasps_never_move_the_arm(bus, client_session, case: str) -> No
 
 def test_unreachable_grasp_is_refused_by_ik(client_settings, client_session) -> None:
     # A workspace wider than the arm's reach lets the point through to IK.
-    wide = Workspace(x_range=(0.2, 1.0), y_range=(-0.5, 0.5), table_z=TABLE_TOP_Z, reach_m=2.0)
+    wide = Workspace(x_range_m=(0.2, 1.0), y_range_m=(-0.5, 0.5), table_z_m=TABLE_TOP_Z, reach_m=2.0)
     with agent_bus(client_settings, client_session, workspace=wide) as parts:
         result, q_before, q_after = _refusal(parts, client_session, "far",
                                              lambda r, q: r.grasp_for(q, target_xy=(0.92, 0.0)))
