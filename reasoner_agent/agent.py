@@ -104,8 +104,10 @@ class ReasonerConfig:
 
 class ReasonerAgent:
     """Serves one oracle on one runtime (the session is injected: tests hand a
-    loopback one). ``start()`` declares everything and starts the worker;
-    ``stop()`` joins it; ``run()`` does both around ``rt.wait()``."""
+    loopback one). ``start()`` declares everything and starts the workers;
+    ``close()`` stops and joins them; ``run()`` does both around ``rt.wait()``.
+    ``rt.stop`` (an event a signal may set) is the request to stop; ``close()``
+    is what follows it, as with the arm agent."""
 
     def __init__(self, rt, oracle: Oracle, *, config: ReasonerConfig | None = None,
                  prompts: Prompts | None = None) -> None:
@@ -160,7 +162,8 @@ class ReasonerAgent:
                       ",".join(self.config.cameras) or "all", "continuous" if self.config.continuous else "on request",
                       self.config.pool.capacity)
 
-    def stop(self, timeout_s: float = 10.0) -> None:
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Stop the workers (sets ``rt.stop``), join them and the pool, and log what was served."""
         self.rt.stop.set()
         self.requests.notify()
         self.frames.wake()
@@ -198,14 +201,14 @@ class ReasonerAgent:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.stop()
+        self.close()
 
     def run(self) -> None:
         self.start()
         try:
             self.rt.wait()
         finally:
-            self.stop()
+            self.close()
 
     # ------------------------------------------------------------------ Zenoh callbacks (quick)
 
