@@ -89,11 +89,7 @@ class QuietLog:
 
 
 class SimCamera:
-    """Renders a world's states from one camera and publishes the frames.
-
-    A context manager: ``run()`` releases its renderer on its way out, and :meth:`close` (``__exit__``)
-    does the same for a camera whose ``run()`` never ran. Call it only once ``run()`` has returned: while
-    ``run()`` renders, the renderer is its thread's."""
+    """Renders a world's states from one camera and publishes the frames."""
 
     def __init__(self, rt: AgentRuntime, config: CameraConfig, sim: SimCameraConfig) -> None:
         self.rt, self.config, self.sim = rt, config, sim
@@ -121,7 +117,7 @@ class SimCamera:
         try:
             self._loop(publisher)
         finally:
-            self.close()
+            self._close_renderer()
 
     def _loop(self, publisher: FramePublisher) -> None:
         pacer, count, view, last_put = frame_pacer(self.config.rate_hz), 0, None, 0.0
@@ -200,21 +196,14 @@ class SimCamera:
         return True
 
     def _install(self, model: mujoco.MjModel, *, model_id: str | None) -> None:
-        self.close()
+        self._close_renderer()
         self._renderer = SceneRenderer(model, self.sim.render)
         self._model_id = model_id
         self._bad_shape_for = None
         self.rt.log.info("camera %s: scene %s ready (nq %d, %dx%d)", self.config.camera,
                          model_id or self.sim.scene_path, model.nq, self._renderer.width, self._renderer.height)
 
-    def close(self) -> None:
-        """Release the renderer (idempotent); a later ``run()`` makes a new one."""
+    def _close_renderer(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-    def __enter__(self) -> "SimCamera":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
