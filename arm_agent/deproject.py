@@ -28,8 +28,8 @@ _AXIS_PROBE_PX = 20.0  # pixels along the axis used to carry it into the world
 @dataclass(frozen=True, kw_only=True)
 class GraspPoint:
     p_world: np.ndarray  # (3,) m
-    yaw: float  # rad: world yaw of the fingers' closing direction
-    axis_yaw: float  # rad: world yaw of the region's principal axis
+    yaw_rad: float  # world yaw of the fingers' closing direction
+    axis_yaw_rad: float  # world yaw of the region's principal axis
     source: str  # "p_world", "p_camera" or "pixel"
 
 
@@ -77,7 +77,7 @@ def deproject(grasp: Grasp) -> GraspPoint:
         point, source = from_pixel, "pixel"
     axis_yaw = _axis_yaw(frame, pixel, depth, grasp.angle_rad)
     yaw = float(np.arctan2(np.sin(axis_yaw + np.pi / 2), np.cos(axis_yaw + np.pi / 2)))
-    return GraspPoint(p_world=point, yaw=yaw, axis_yaw=axis_yaw, source=source)
+    return GraspPoint(p_world=point, yaw_rad=yaw, axis_yaw_rad=axis_yaw, source=source)
 
 
 def _axis_yaw(frame: FrameRef, pixel: tuple[float, float], depth: float, angle: float) -> float:

@@ -72,18 +72,18 @@ class PickPlan:
     plan_s: float
 
 
-def grasp_height(p_z: float, *, table_z: float, config: PickConfig) -> float:
+def grasp_height(p_z: float, *, table_z_m: float, config: PickConfig) -> float:
     """TCP height (world m) for a grasp point on a surface at ``p_z``."""
-    middle = (p_z + table_z) / 2.0
-    return max(p_z - config.grasp_depth_m, middle, table_z + config.min_tcp_height_m)
+    middle = (p_z + table_z_m) / 2.0
+    return max(p_z - config.grasp_depth_m, middle, table_z_m + config.min_tcp_height_m)
 
 
 def plan_pick(target: GraspPoint, *, ik: IkSolver, planner: Planner, q_now: np.ndarray, width_now: float,
-              observe_q: np.ndarray, table_z: float, config: PickConfig | None = None) -> PickPlan:
+              observe_q: np.ndarray, table_z_m: float, config: PickConfig | None = None) -> PickPlan:
     """The whole pick, planned from where the arm is; raises GraspRefused."""
     cfg = config or PickConfig()
     x, y, z = (float(v) for v in target.p_world)
-    z_grasp = grasp_height(z, table_z=table_z, config=cfg)
+    z_grasp = grasp_height(z, table_z_m=table_z_m, config=cfg)
     heights = {
         "pregrasp": z_grasp + cfg.pregrasp_height_m,
         "grasp": z_grasp,
@@ -91,7 +91,7 @@ def plan_pick(target: GraspPoint, *, ik: IkSolver, planner: Planner, q_now: np.n
         "place": z_grasp + cfg.place_clearance_m,
     }
     t0 = time.perf_counter()
-    poses, yaw = _solve_poses(ik, x, y, heights, target.yaw, seed=ik.home_q)
+    poses, yaw = _solve_poses(ik, x, y, heights, target.yaw_rad, seed=ik.home_q)
     t1 = time.perf_counter()
     plan = _chain(planner, poses, q_now=q_now, width_now=width_now, observe_q=observe_q, config=cfg)
     t2 = time.perf_counter()

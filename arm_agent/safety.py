@@ -44,38 +44,38 @@ class GraspRefused(ArmError):
 class Workspace:
     """Where the TCP may grasp, in the world frame (m).
 
-    ``x_range``/``y_range`` bound the table top; ``table_z`` is its surface,
+    ``x_range_m``/``y_range_m`` bound the table top; ``table_z_m`` is its surface,
     and a point more than ``table_tolerance_m`` below it is under the table
     (less is depth noise on the table top itself);
-    ``z_max`` caps how high a grasp point may be; ``reach_m`` is the largest
+    ``z_max_m`` caps how high a grasp point may be; ``reach_m`` is the largest
     distance from the shoulder (``shoulder``) at which a top-down grasp is
     still solvable for a Panda (top-down grasps fail beyond ~0.79 m from the shoulder) less a margin.
     """
 
-    x_range: tuple[float, float] = (0.2, 0.8)
-    y_range: tuple[float, float] = (-0.4, 0.4)
-    table_z: float = 0.0
-    z_max: float = 0.5
+    x_range_m: tuple[float, float] = (0.2, 0.8)
+    y_range_m: tuple[float, float] = (-0.4, 0.4)
+    table_z_m: float = 0.0
+    z_max_m: float = 0.5
     shoulder: tuple[float, float, float] = (0.0, 0.0, 0.333)
     reach_m: float = 0.76
     table_tolerance_m: float = 0.005
 
     def __post_init__(self) -> None:
-        if not (self.x_range[0] < self.x_range[1] and self.y_range[0] < self.y_range[1]):
-            raise ConfigError(f"Workspace: ranges must be (low, high), got x {self.x_range}, y {self.y_range}")
-        if self.z_max <= self.table_z:
-            raise ConfigError(f"Workspace: z_max {self.z_max} must be above table_z {self.table_z}")
+        if not (self.x_range_m[0] < self.x_range_m[1] and self.y_range_m[0] < self.y_range_m[1]):
+            raise ConfigError(f"Workspace: ranges must be (low, high), got x {self.x_range_m}, y {self.y_range_m}")
+        if self.z_max_m <= self.table_z_m:
+            raise ConfigError(f"Workspace: z_max_m {self.z_max_m} must be above table_z_m {self.table_z_m}")
 
     def violation(self, p_world: np.ndarray) -> str:
         """'' when ``p_world`` may be grasped; else why not."""
         x, y, z = (float(v) for v in p_world)
-        if z < self.table_z - self.table_tolerance_m:
-            return f"the point is {1000 * (self.table_z - z):.0f} mm under the table (z {z:.3f} < {self.table_z:.3f} m)"
-        if z > self.z_max:
-            return f"the point is above the workspace (z {z:.3f} > {self.z_max:.3f} m)"
-        if not (self.x_range[0] <= x <= self.x_range[1] and self.y_range[0] <= y <= self.y_range[1]):
-            return (f"the point ({x:.3f}, {y:.3f}) m is outside the workspace x {list(self.x_range)}, "
-                    f"y {list(self.y_range)}")
+        if z < self.table_z_m - self.table_tolerance_m:
+            return f"the point is {1000 * (self.table_z_m - z):.0f} mm under the table (z {z:.3f} < {self.table_z_m:.3f} m)"
+        if z > self.z_max_m:
+            return f"the point is above the workspace (z {z:.3f} > {self.z_max_m:.3f} m)"
+        if not (self.x_range_m[0] <= x <= self.x_range_m[1] and self.y_range_m[0] <= y <= self.y_range_m[1]):
+            return (f"the point ({x:.3f}, {y:.3f}) m is outside the workspace x {list(self.x_range_m)}, "
+                    f"y {list(self.y_range_m)}")
         reach = float(np.linalg.norm(np.asarray(p_world, dtype=float) - np.asarray(self.shoulder)))
         if reach > self.reach_m:
             return f"the point is {reach:.3f} m from the shoulder, beyond the reach of {self.reach_m:.2f} m"

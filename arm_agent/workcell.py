@@ -46,7 +46,7 @@ class WorkcellConfig:
     room: str = "plain"  # WorldConfig.room
     pick: PickConfig = field(default_factory=PickConfig)
     workspace: Workspace = field(default_factory=lambda: Workspace(
-        x_range=(0.25, 0.75), y_range=(-0.35, 0.35), table_z=TABLE_TOP_Z, z_max=TABLE_TOP_Z + 0.4))
+        x_range_m=(0.25, 0.75), y_range_m=(-0.35, 0.35), table_z_m=TABLE_TOP_Z, z_max_m=TABLE_TOP_Z + 0.4))
 
     def __post_init__(self) -> None:
         if self.realtime < 0:
@@ -121,7 +121,7 @@ class Workcell:
     def plan_pick(self, point: GraspPoint, *, camera: str = "overhead") -> PickPlan:
         return plan_pick(point, ik=self.ik, planner=self.planner, q_now=self.sim.q(),
                          width_now=self.sim.gripper_width(), observe_q=self.observe_q(camera),
-                         table_z=self.workspace.table_z, config=self.config.pick)
+                         table_z_m=self.workspace.table_z_m, config=self.config.pick)
 
     def run(self, plan: Plan, *, stop=None, on_tick=None) -> Execution:
         return execute(self.sim, plan, stop=stop, on_tick=on_tick)

@@ -114,7 +114,8 @@ def _run(args: argparse.Namespace) -> int:
                           render=RenderConfig(camera=args.camera, width=width, height=height, shadows=args.shadows))
     with AgentRuntime(role="camera", ident=name, settings=settings) as rt:
         try:
-            SimCamera(rt, config, sim).run()
+            with SimCamera(rt, config, sim) as camera:
+                camera.run()
         except CameraError as exc:
             rt.log.error("camera %s: %s", name, exc)
             return 2

@@ -89,7 +89,11 @@ class QuietLog:
 
 
 class SimCamera:
-    """Renders a world's states from one camera and publishes the frames."""
+    """Renders a world's states from one camera and publishes the frames.
+
+    A context manager: ``run()`` releases its renderer on its way out, and :meth:`close` (``__exit__``)
+    does the same for a camera whose ``run()`` never ran. Call it only once ``run()`` has returned: while
+    ``run()`` renders, the renderer is its thread's."""
 
     def __init__(self, rt: AgentRuntime, config: CameraConfig, sim: SimCameraConfig) -> None:
         self.rt, self.config, self.sim = rt, config, sim
@@ -117,7 +121,7 @@ class SimCamera:
         try:
             self._loop(publisher)
         finally:
-            self._close_renderer()
+            self.close()
 
     def _loop(self, publisher: FramePublisher) -> None:
         pacer, count, view, last_put = frame_pacer(self.config.rate_hz), 0, None, 0.0
@@ -196,14 +200,21 @@ class SimCamera:
         return True
 
     def _install(self, model: mujoco.MjModel, *, model_id: str | None) -> None:
-        self._close_renderer()
+        self.close()
         self._renderer = SceneRenderer(model, self.sim.render)
         self._model_id = model_id
         self._bad_shape_for = None
         self.rt.log.info("camera %s: scene %s ready (nq %d, %dx%d)", self.config.camera,
                          model_id or self.sim.scene_path, model.nq, self._renderer.width, self._renderer.height)
 
-    def _close_renderer(self) -> None:
+    def close(self) -> None:
+        """Release the renderer (idempotent); a later ``run()`` makes a new one."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+    def __enter__(self) -> "SimCamera":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

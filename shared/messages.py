@@ -237,6 +237,10 @@ class GraspOptions:
 @message
 @dataclass(frozen=True, kw_only=True)
 class RgbdFrame:
+    """One camera image, put by the camera agent on ``{prefix}/camera/{camera}/rgbd``: RGB, optional
+    depth (metres, or millimetres as its encoding says) of the same size, the pinhole intrinsics (pixels)
+    and the camera's pose in the world; ``world`` names the simulated world it shows ("" when none)."""
+
     SCHEMA = "oracle.RgbdFrame"
     VERSION = 1
 
@@ -259,6 +263,10 @@ class RgbdFrame:
 @message
 @dataclass(frozen=True, kw_only=True)
 class GraspRequest:
+    """Ask for one grasp on ``{prefix}/request/{camera}`` (put by the arm agent or a client); a reasoner
+    answers with a :class:`Grasp` on ``{prefix}/grasp/{camera}`` computed on the first frame stamped at or
+    after ``not_before_ns`` (world time, ns); ``deadline_wall_ns`` is wall-clock time (ns)."""
+
     SCHEMA = "oracle.GraspRequest"
     VERSION = 1
 
@@ -310,6 +318,10 @@ class FrameRef:
 @message
 @dataclass(frozen=True, kw_only=True)
 class Grasp:
+    """The reasoner's answer, put on ``{prefix}/grasp/{camera}``: the grasp pixel and image-axis angle on
+    the frame ``frame`` names, with depth (m), ``p_camera`` (camera frame, m) and ``p_world`` (world frame,
+    m) when the frame had depth; ``picks`` are the oracle's cell selections that made it."""
+
     SCHEMA = "oracle.Grasp"
     VERSION = 1
 
@@ -349,6 +361,10 @@ class Grasp:
 @message
 @dataclass(frozen=True, kw_only=True)
 class ArmState:
+    """The arm's state, put by the arm agent on ``{prefix}/arm/{arm}/state`` at its state rate: joint
+    positions (rad) and velocities (rad/s), gripper opening (m), the end effector's pose in the world
+    frame, the mode."""
+
     SCHEMA = "oracle.ArmState"
     VERSION = 1
 
@@ -394,6 +410,9 @@ class Trajectory:
 @message
 @dataclass(frozen=True, kw_only=True)
 class PickResult:
+    """How one pick ended, put by the arm agent on ``{prefix}/arm/{arm}/result``; ``p_world`` is the
+    grasp point it went to (world frame, m), ``lift_height_m`` how high the object rose."""
+
     SCHEMA = "oracle.PickResult"
     VERSION = 1
 
@@ -416,6 +435,9 @@ class PickResult:
 @message
 @dataclass(frozen=True, kw_only=True)
 class ArmCommand:
+    """An operator's order to the arm (home, reset, pick, auto), put by a client on
+    ``{prefix}/arm/{arm}/command``; the arm's :class:`ArmState` ``last_command_id`` says when it is done."""
+
     SCHEMA = "oracle.ArmCommand"
     VERSION = 1
 
@@ -439,6 +461,10 @@ class ArmCommand:
 @message
 @dataclass(frozen=True, kw_only=True)
 class SimState:
+    """The simulated world's state, put by the arm agent (which steps the world) on
+    ``{prefix}/sim/{world}/state``: MuJoCo's ``qpos``/``qvel`` of the model ``model_id`` names (fetched
+    once from ``{prefix}/sim/{world}/model`` as a :class:`SimModel`), stamped with sim time."""
+
     SCHEMA = "oracle.SimState"
     VERSION = 1
 

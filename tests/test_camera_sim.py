@@ -33,8 +33,8 @@ def camera(client_settings):
     """A SimCamera running on its own thread and session; yields (camera, runtime)."""
     config = CameraConfig(camera="overhead", rate_hz=20.0)
     sim = SimCameraConfig(world=WORLD, render=RenderConfig(camera="overhead", width=W, height=H), fetch_timeout_s=5)
-    with AgentRuntime(role="camera", ident="test", settings=client_settings, handle_signals=False) as rt:
-        cam = SimCamera(rt, config, sim)
+    with AgentRuntime(role="camera", ident="test", settings=client_settings, handle_signals=False) as rt, \
+            SimCamera(rt, config, sim) as cam:
         thread = threading.Thread(target=cam.run, name="sim-camera")
         thread.start()
         yield cam, rt
@@ -128,14 +128,17 @@ def test_a_local_scene_file_needs_no_model_query(client_settings, world, client_
     sim = SimCameraConfig(world=WORLD, scene_path=str(scene), render=RenderConfig(camera="hand", width=W, height=H))
     with AgentRuntime(role="camera", ident="local", settings=client_settings, handle_signals=False) as rt:
         frames = Inbox(client_session, rt.keys.camera_rgbd("hand"), RgbdFrame)
-        thread = threading.Thread(target=SimCamera(rt, config, sim).run)
-        thread.start()
-        try:
-            frame = put_until_seen(world, frames, _box_qpos(fake_world.TABLE_TOP_Z), stamp_ns=7)
-        finally:
-            rt.stop.set()
-            thread.join(10)
-            frames.close()
+        with SimCamera(rt, config, sim) as cam:
+            thread = threading.Thread(target=cam.run)
+            thread.start()
+            try:
+                frame = put_until_seen(world, frames, _box_qpos(fake_world.TABLE_TOP_Z), stamp_ns=7)
+            finally:
+                rt.stop.set()
+                thread.join(10)
+                frames.close()
+            assert not thread.is_alive()
+            cam.close()  # run() released the renderer on its way out; closing again is harmless
     assert world.queries == 0
     assert (frame.camera, frame.world, frame.rgb.width, frame.rgb.height) == ("hand", WORLD, W, H)
     assert (decode_depth_m(frame.depth) > 0).mean() > 0.5  # the hand camera sees the table and floor

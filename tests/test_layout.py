@@ -90,14 +90,8 @@ def test_the_oracle_names_come_from_one_place():
     assert set(HTTP_ORACLES) <= set(CELL_ORACLES) <= set(ORACLE_NAMES)
 
 
-# Test modules that still import another test module's helpers: each is to move into tests/helpers/.
-NOT_YET_MOVED = {
-    "tests/test_pool.py": {"tests.test_arm_agent", "tests.test_reasoner_agent"},
-}
-
-
 def test_tests_import_helpers_and_never_another_test_module():
     test_modules = {f"tests.{f.stem}" for f in (REPO / "tests").glob("*.py")}
     offenders = {str(f.relative_to(REPO)): modules(f) & test_modules for f in py_files("tests", "bench")
                  if modules(f) & test_modules}
-    assert offenders == NOT_YET_MOVED
+    assert offenders == {}

@@ -229,6 +229,18 @@ def test_wire_picks_travel_in_a_grasp():
 def test_small_and_thin_images_still_give_a_grasp(shape):
     rgb = np.zeros((*shape, 3), np.uint8)
     h, w = shape
-    result = predict_grasp(rgb, oracle=ScriptedOracle.aiming_at([(w / 2, h / 2), (w / 3, h / 3)]),
+    a, b = np.array([w / 3, h / 3]), np.array([w / 2, h / 2])
+    result = predict_grasp(rgb, oracle=ScriptedOracle.aiming_at([b, a]),
                            depth=np.full(shape, 0.5, np.float32), intrinsics=K)
-    assert result.ok and 0 <= result.pixel[0] < w and 0 <= result.pixel[1] < h
+    assert result.ok
+    # The queries alternate between a and b, so the grasp lies on the segment a-b and along it, to within
+    # one cell of the finest grid asked (on the image's short side) and the angle that cell subtends over a-b.
+    cell_px = min(w, h) / max(max(p.grid) for p in result.picks)
+    ab = b - a
+    t = float(np.dot(np.array(result.pixel) - a, ab) / np.dot(ab, ab))
+    d = np.array(result.pixel) - a
+    off_px = abs(float(ab[0] * d[1] - ab[1] * d[0])) / np.linalg.norm(ab)
+    assert -0.05 <= t <= 1.05 and off_px <= cell_px, (result.pixel, t, off_px, cell_px)
+    line_deg = math.degrees(math.atan2(ab[1], ab[0]))
+    off_deg = abs((result.angle_deg - line_deg + 90.0) % 180.0 - 90.0)
+    assert off_deg <= math.degrees(math.atan2(cell_px, np.linalg.norm(ab))), (result.angle_deg, line_deg)

@@ -113,10 +113,10 @@ def test_observe_pose_keeps_the_arm_out_of_the_overhead_view() -> None:
 
 def test_grasp_height_goes_below_the_point_but_never_into_the_table() -> None:
     cfg = PickConfig()
-    assert grasp_height(0.10, table_z=0.0, config=cfg) == pytest.approx(0.10 - cfg.grasp_depth_m)
-    assert grasp_height(0.05, table_z=0.0, config=cfg) == pytest.approx(0.025)  # the object's middle
-    assert grasp_height(0.01, table_z=0.0, config=cfg) == pytest.approx(cfg.min_tcp_height_m)
-    assert grasp_height(-0.004, table_z=0.0, config=cfg) == pytest.approx(cfg.min_tcp_height_m)
+    assert grasp_height(0.10, table_z_m=0.0, config=cfg) == pytest.approx(0.10 - cfg.grasp_depth_m)
+    assert grasp_height(0.05, table_z_m=0.0, config=cfg) == pytest.approx(0.025)  # the object's middle
+    assert grasp_height(0.01, table_z_m=0.0, config=cfg) == pytest.approx(cfg.min_tcp_height_m)
+    assert grasp_height(-0.004, table_z_m=0.0, config=cfg) == pytest.approx(cfg.min_tcp_height_m)
 
 
 def test_start_outside_a_joint_range_is_refused_for_limits() -> None:
@@ -126,7 +126,7 @@ def test_start_outside_a_joint_range_is_refused_for_limits() -> None:
     q_now[5] = -0.1  # joint 6 below its −0.0175 rad bound
     with pytest.raises(GraspRefused) as info:
         plan_pick(point, ik=workcell.ik, planner=workcell.planner, q_now=q_now, width_now=0.08,
-                  observe_q=workcell.observe_q(), table_z=TABLE_TOP_Z)
+                  observe_q=workcell.observe_q(), table_z_m=TABLE_TOP_Z)
     assert info.value.check == "limits" and "joint6" in info.value.detail
 
 
@@ -140,8 +140,8 @@ def test_deprojection_agrees_with_the_world_and_turns_the_axis_into_a_closing_ya
     from_pixel = deproject(replace(grasp, p_world=(0.0, 0.0, 0.0), p_camera=(0.0, 0.0, 0.0)))
     np.testing.assert_allclose(from_pixel.p_world, grasp.p_world, atol=1e-6)
     axis_yaw = np.arctan2(ann.axis[1], ann.axis[0])
-    assert abs(np.sin(point.axis_yaw - axis_yaw)) < 1e-3  # same line, either direction
-    assert abs(np.cos(wrap_angle(point.yaw - point.axis_yaw))) < 1e-9  # fingers close across it
+    assert abs(np.sin(point.axis_yaw_rad - axis_yaw)) < 1e-3  # same line, either direction
+    assert abs(np.cos(wrap_angle(point.yaw_rad - point.axis_yaw_rad))) < 1e-9  # fingers close across it
 
 
 def test_deprojection_refuses_a_point_that_does_not_match_its_frame() -> None:

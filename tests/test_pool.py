@@ -20,7 +20,7 @@ from shared.pool_messages import GraspClaim, PoolBid, ReasonerStatus
 from shared.session import AgentRuntime
 from tests.helpers.inbox import Inbox
 from tests.helpers.pool import wait_members
-from tests.test_reasoner_agent import HANDLE, KEYS, deliver_frame, frame_msg, put, request_msg
+from tests.helpers.reasoner_bus import HANDLE, KEYS, deliver_frame, frame_msg, put, request_msg
 
 
 def bid(request_id: str, reasoner: str, *, wall: int = 1, in_flight: int = 0, capacity: int = 1, pending=(),
@@ -174,7 +174,7 @@ def test_query_answers_one_latest_grasp_per_camera_across_the_pool(client_settin
 
 
 def test_the_arm_asks_again_when_the_reasoner_serving_its_pick_goes(client_settings, client_session):
-    from tests.test_arm_agent import CAMERA, agent_bus, command, put_grasp, result_for
+    from tests.helpers.arm_bus import CAMERA, agent_bus, command, put_grasp, result_for
 
     with agent_bus(client_settings, client_session, grasp_timeout_s=30.0) as (_, reasoner, results, _s, _t):
         token = client_session.liveliness().declare_token(KEYS.pool_member("doomed"))

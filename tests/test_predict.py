@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -77,7 +78,15 @@ def test_a_json_output_replays_to_the_same_grasp(files, tmp_path):
 
 def test_summary_for_a_person(files):
     out = run(*scripted(files))
-    assert out.returncode == 0 and "grasp pixel (" in out.stdout and "queries" in out.stdout
+    want = json.loads(run(*scripted(files, "--json")).stdout)
+    assert out.returncode == 0, out.stderr
+    first, *rest = out.stdout.splitlines()
+    u, v, angle = (float(x) for x in re.match(r"grasp pixel \((\S+), (\S+)\), axis (\S+) deg", first).groups())
+    assert (u, v) == pytest.approx(want["pixel"], abs=0.05) and angle == pytest.approx(want["angle_deg"], abs=0.05)
+    stopped = "yes" if want["stopped_early"] else "no"
+    assert any(line.startswith(f"{want['queries']} queries ({sum(p['skipped'] for p in want['picks'])} skipped), "
+                               f"stopped early: {stopped}, oracle scripted") for line in rest), rest
+    assert "scene: a red box" in rest
 
 
 def test_no_grasp_exits_1_and_still_prints_json(files):
