@@ -65,7 +65,7 @@ class PickConfig:
 @dataclass(frozen=True, kw_only=True)
 class PickPlan:
     plan: Plan
-    yaw: float  # rad: the closing yaw used (the grasp's, or + π)
+    yaw_rad: float  # the closing yaw used (the grasp's, or + π)
     p_grasp: np.ndarray  # (3,) TCP at the grasp, world m
     q_grasp: np.ndarray
     ik_s: float
@@ -95,7 +95,7 @@ def plan_pick(target: GraspPoint, *, ik: IkSolver, planner: Planner, q_now: np.n
     t1 = time.perf_counter()
     plan = _chain(planner, poses, q_now=q_now, width_now=width_now, observe_q=observe_q, config=cfg)
     t2 = time.perf_counter()
-    return PickPlan(plan=plan, yaw=yaw, p_grasp=np.array([x, y, z_grasp]), q_grasp=poses["grasp"],
+    return PickPlan(plan=plan, yaw_rad=yaw, p_grasp=np.array([x, y, z_grasp]), q_grasp=poses["grasp"],
                     ik_s=t1 - t0, plan_s=t2 - t1)
 
 

@@ -48,7 +48,7 @@ class Workspace:
     and a point more than ``table_tolerance_m`` below it is under the table
     (less is depth noise on the table top itself);
     ``z_max_m`` caps how high a grasp point may be; ``reach_m`` is the largest
-    distance from the shoulder (``shoulder``) at which a top-down grasp is
+    distance from the shoulder (``shoulder_m``) at which a top-down grasp is
     still solvable for a Panda (top-down grasps fail beyond ~0.79 m from the shoulder) less a margin.
     """
 
@@ -56,7 +56,7 @@ class Workspace:
     y_range_m: tuple[float, float] = (-0.4, 0.4)
     table_z_m: float = 0.0
     z_max_m: float = 0.5
-    shoulder: tuple[float, float, float] = (0.0, 0.0, 0.333)
+    shoulder_m: tuple[float, float, float] = (0.0, 0.0, 0.333)
     reach_m: float = 0.76
     table_tolerance_m: float = 0.005
 
@@ -76,7 +76,7 @@ class Workspace:
         if not (self.x_range_m[0] <= x <= self.x_range_m[1] and self.y_range_m[0] <= y <= self.y_range_m[1]):
             return (f"the point ({x:.3f}, {y:.3f}) m is outside the workspace x {list(self.x_range_m)}, "
                     f"y {list(self.y_range_m)}")
-        reach = float(np.linalg.norm(np.asarray(p_world, dtype=float) - np.asarray(self.shoulder)))
+        reach = float(np.linalg.norm(np.asarray(p_world, dtype=float) - np.asarray(self.shoulder_m)))
         if reach > self.reach_m:
             return f"the point is {reach:.3f} m from the shoulder, beyond the reach of {self.reach_m:.2f} m"
         return ""
