@@ -10,8 +10,8 @@ import pytest
 
 from reasoner_agent.method.geometry import (
     aggregate, as_polygon, clip_to_image, iou, masks_axis, polygon_area, polygon_centre, principal_angle,
-    wrap_half_turn,
 )
+from shared.projection import wrap_half_turn
 from tests.helpers.polygons import rect
 
 
