@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers.processes import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env, stop_process
 from tests.helpers.secured import make_pki
 
 TAG = f"og{os.getpid() % 100000}"
@@ -89,13 +89,7 @@ class Hosts:
 
     def stop(self) -> None:
         for _name, proc in reversed(self.procs):
-            if proc.poll() is None:
-                proc.terminate()
-                try:
-                    proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+            stop_process(proc, timeout_s=10)
 
 
 def test_a_secured_pick_across_hosts(hosts, tmp_path) -> None:

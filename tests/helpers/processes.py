@@ -32,13 +32,18 @@ class RouterProcess:
     endpoint: str
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        stop_process(self.proc, timeout_s=5)
+
+
+def stop_process(proc: subprocess.Popen, *, timeout_s: float) -> None:
+    """SIGTERM a process still running, then SIGKILL it if it is not gone within ``timeout_s``."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def start_router(port: int | None = None) -> RouterProcess:
