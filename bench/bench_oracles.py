@@ -34,12 +34,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from arm_agent.objects import object_names  # noqa: E402
 from arm_agent.truth import camera_frame  # noqa: E402
-from arm_agent.world import World  # noqa: E402
+from arm_agent.world import World, WorldConfig  # noqa: E402
+from camera_agent.render import RenderConfig, SceneRenderer, load_model  # noqa: E402
+from camera_agent.sensor import SensorConfig, apply_sensor  # noqa: E402
 from reasoner_agent.method.config import MethodConfig  # noqa: E402
 from reasoner_agent.method.grids import grid_schedule  # noqa: E402
 from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
@@ -70,17 +71,17 @@ class MiddleCell:
         pass
 
 
-def render(name: str, seed: int):
-    """(rgb, depth, frame, hint) of one seeded scene with ``name`` seen by the overhead camera."""
-    world = World(seed=seed, object_name=name)
+def render(name: str, seed: int, *, room: str = "plain", sensor: str = "ideal"):
+    """(rgb, depth, frame, hint) of one seeded scene with ``name`` seen by the overhead camera,
+    rendered as the camera agent renders it, through the ``sensor`` model, in the ``room``."""
+    world = World(WorldConfig(room=room), seed=seed, object_name=name)
     frame = camera_frame(world.model, world.data, "overhead", stamp_ns=world.time_ns)
-    with mujoco.Renderer(world.model, frame.height, frame.width) as renderer:
-        renderer.update_scene(world.data, "overhead")
-        rgb = renderer.render().copy()
-        renderer.enable_depth_rendering()
-        renderer.update_scene(world.data, "overhead")
-        depth = renderer.render().copy()
-    return rgb, depth, frame, project_annotations(world.to_sim_model("bench"), world.qpos, frame)
+    sim = world.to_sim_model("bench")
+    with SceneRenderer(load_model(sim.mjcf, assets=sim.assets), RenderConfig(camera="overhead")) as renderer:
+        renderer.set_state(world.qpos)
+        view = renderer.render()
+    rgb, depth = apply_sensor(view.rgb, view.depth_m, config=SensorConfig(kind=sensor), stamp_ns=world.time_ns)
+    return rgb, depth, frame, project_annotations(sim, world.qpos, frame)
 
 
 def median_ms(fn, repeats: int) -> float:

@@ -1,7 +1,7 @@
 """Grasp accuracy of the paper's method and the refined one, in process.
 
     .venv/bin/python bench/bench_quality.py [--oracle annotation|geometric] [--seed 5000] [--scenes 1]
-        [--objects mug,hammer] [--ablation]
+        [--objects mug,hammer] [--ablation] [--sensor ideal|realistic] [--scene plain|textured]
 
 Renders seeded scenes of the cell's library (overhead camera, RGB-D), runs
 ``paper`` and ``refined`` (and, with ``--ablation``, refined without each
@@ -32,6 +32,8 @@ from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
 from reasoner_agent.oracles.geometric.annotation import AnnotationOracle  # noqa: E402
 from reasoner_agent.oracles.geometric.oracle import GeometricOracle  # noqa: E402
 from shared.clients.metrics import grasp_errors, mae, mean_std, rmse  # noqa: E402
+from arm_agent.room import SCENES  # noqa: E402
+from camera_agent.sensor import SENSORS  # noqa: E402
 from shared.messages import REFINEMENTS, GraspOptions  # noqa: E402
 
 ORACLES = {"annotation": AnnotationOracle, "geometric": GeometricOracle}
@@ -40,6 +42,8 @@ ORACLES = {"annotation": AnnotationOracle, "geometric": GeometricOracle}
 def variants(ablation: bool) -> dict[str, GraspOptions]:
     out = {"paper": GraspOptions(method="paper"), "refined": GraspOptions(method="refined")}
     if ablation:
+        out.update({f"{m} w/o depth refinement": GraspOptions(method=m, depth_refinement=False)
+                    for m in ("paper", "refined")})
         out.update({f"refined w/o {r}": GraspOptions(method="refined", refinements=[x for x in REFINEMENTS if x != r])
                     for r in REFINEMENTS})
     return out
@@ -71,12 +75,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=5000, help="base scene seed (default 5000: not eval's 0)")
     p.add_argument("--scenes", type=int, default=1, help="scenes per object (default 1)")
     p.add_argument("--objects", default="", help="comma-separated names (default: the whole library)")
-    p.add_argument("--ablation", action="store_true", help="also refined without each refinement")
+    p.add_argument("--ablation", action="store_true",
+                   help="also each method without depth refinement, and refined without each refinement")
+    p.add_argument("--sensor", choices=SENSORS, default="ideal", help="the depth camera model (default ideal)")
+    p.add_argument("--scene", choices=SCENES, default="plain", help="the table and lights (default plain)")
     args = p.parse_args(argv)
     library = object_names()
     names = [n.strip() for n in args.objects.split(",") if n.strip()] or library
-    scenes = [(n, render(n, args.seed + 100 * k + library.index(n))) for k in range(args.scenes) for n in names]
-    print(f"{len(scenes)} scenes, {args.oracle} oracle, seeds from {args.seed}")
+    scenes = [(n, render(n, args.seed + 100 * k + library.index(n), room=args.scene, sensor=args.sensor))
+              for k in range(args.scenes) for n in names]
+    print(f"{len(scenes)} scenes, {args.oracle} oracle, {args.sensor} sensor, {args.scene} scene, seeds from {args.seed}")
     print(f"{'variant':34s} {'position RMSE (mm)':>20s} {'angle MAE (°)':>16s} {'no grasp':>9s}  worst (mm)")
     for label, options in variants(args.ablation).items():
         r = evaluate(scenes, args.oracle, options)

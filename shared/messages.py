@@ -92,6 +92,7 @@ REFINEMENTS = (
     "centre_across",  # the point centred across the axis on that surface
     "depth_on_part",  # depth refinement only when the grasp point is off the part
     "gripper_width",  # an axis the fingers can close across, or no grasp with the reason
+    "depth_filter",  # the depth steps read a median over valid pixels: sensor noise smoothed, holes filled
 )
 
 

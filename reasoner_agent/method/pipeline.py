@@ -42,7 +42,7 @@ from reasoner_agent.prompts import Prompts, load_prompts
 from shared.messages import GraspOptions, Intrinsics, Round
 
 # The refinements that work on the depth map, in place of the paper's depth refinement.
-DEPTH_REFINEMENTS = frozenset(("depth_on_part", "surface_axis", "centre_across", "gripper_width"))
+DEPTH_REFINEMENTS = frozenset(("depth_on_part", "surface_axis", "centre_across", "gripper_width", "depth_filter"))
 
 
 class _Run:

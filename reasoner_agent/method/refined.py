@@ -17,6 +17,12 @@ Each refinement is a switch (:data:`shared.messages.REFINEMENTS`):
 - ``gripper_width``: the fingers close across the axis; when the part is
   wider there than the hand opens, the other direction is taken if the part
   fits that way, else there is no grasp, with the widths in the reason.
+- ``depth_filter``: every step above reads the depth map median-filtered
+  over its valid pixels (:mod:`~reasoner_agent.method.sensor_depth`), not
+  the raw one: a real sensor's noise would otherwise send the paper's
+  least-depth search to a noise spike in front of the surface and fill the
+  part mask with table pixels, and its holes would leave no depth at the
+  point.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reasoner_agent.method import depth as depth_refinement
+from reasoner_agent.method import sensor_depth
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.surface import Surface, SurfaceSettings, run_along, surface_at, top_axis
 from shared.projection import wrap_half_turn
@@ -52,6 +59,8 @@ def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, fo
           refinements: frozenset[str], config: MethodConfig) -> Placed:
     """The refined grasp for the picks' ``pixel`` and ``angle_rad`` (see the module docstring)."""
     settings = SurfaceSettings()
+    if "depth_filter" in refinements:
+        depth = _filtered(depth, pixel, focal_px=focal_px, settings=settings, config=config)
     z_p = depth_refinement.depth_at(depth, pixel, search_px=config.hole_search_px) or 0.0
     if "depth_on_part" in refinements:
         at, note = pixel, ""
@@ -77,6 +86,16 @@ def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, fo
     if "gripper_width" in refinements:
         placed = _closable(placed, surface, max_width_m=config.max_grasp_width_m)
     return placed
+
+
+def _filtered(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSettings,
+              config: MethodConfig) -> np.ndarray:
+    """``depth`` median-filtered over the part of it the depth steps below read (the surface window)."""
+    z = depth_refinement.depth_at(depth, pixel, search_px=config.hole_search_px)
+    if z is None:
+        return depth
+    half = int(focal_px * settings.window_m / z) + config.hole_search_px + 1
+    return sensor_depth.filtered(depth, pixel, half_px=half)
 
 
 def _centred(surface: Surface, at, direction_rad: float) -> tuple[float, float]:

@@ -1,0 +1,74 @@
+"""A real sensor's depth map made fit for the refined method's depth steps (its ``depth_filter`` switch).
+
+An active stereo camera's depth has noise that grows with the square of
+the distance (a few millimetres at a metre), holes where the matcher gives
+up (beside depth edges, on dark and shiny surfaces) and no value at all in
+them (0). The paper's depth refinement takes the single least depth over
+its clearance circles: over a few thousand noisy pixels that minimum lies
+three to four noise widths in front of the surface, at a pixel the noise
+chose. The part mask of :mod:`~reasoner_agent.method.surface` (pixels a few
+millimetres above the table) sees the same noise as parts.
+
+:func:`filtered` replaces every pixel of the region the depth steps read by
+the median of the valid depths (0, NaN and ±inf are holes) in the
+``(2·radius_px + 1)²`` square about it: the noise shrinks by about the
+square root of the valid count (49 pixels: to a fifth), a step edge stays
+where it is (the median sides with the majority), and a hole with enough
+measured neighbours takes their depth. A pixel with fewer than
+``min_valid`` measured neighbours stays a hole. The median would also round
+off the rims of parts thinner than the square (a mug's handle), which costs
+on a depth map without noise: where the noise measured about the median is
+under a millimetre (a perfect render; a sensor's 1 mm steps alone are
+0.3 mm), the measured pixels keep their values and only holes are filled.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from reasoner_agent.method.depth import valid_mask
+
+
+def filtered(depth: np.ndarray, pixel: tuple[float, float], *, half_px: int, radius_px: int = 3,
+             min_valid: int = 6, quiet_m: float = 0.001) -> np.ndarray:
+    """A copy of ``depth`` (metres) whose square of half side ``half_px``
+    about ``pixel`` is median-filtered over valid pixels (0 where fewer than
+    ``min_valid`` of a pixel's neighbours are valid); the rest is as given.
+    When the square's noise (measured about the median) is under ``quiet_m``,
+    its measured pixels keep their values and only its holes are filled."""
+    h, w = depth.shape
+    u = min(max(int(round(pixel[0])), 0), w - 1)
+    v = min(max(int(round(pixel[1])), 0), h - 1)
+    u0, u1, v0, v1 = max(u - half_px, 0), min(u + half_px + 1, w), max(v - half_px, 0), min(v + half_px + 1, h)
+    out = np.array(depth, dtype=np.float32, copy=True)
+    raw = out[v0:v1, u0:u1]
+    median = median_valid(depth, (u0, u1, v0, v1), radius_px=radius_px, min_valid=min_valid)
+    measured = valid_mask(raw) & (median > 0)
+    if measured.any() and noise_m(raw[measured] - median[measured]) < quiet_m:
+        median = np.where(valid_mask(raw), raw, median)  # a quiet map keeps its values; only holes are filled
+    out[v0:v1, u0:u1] = median
+    return out
+
+
+def noise_m(residual: np.ndarray) -> float:
+    """The noise's standard deviation from residuals about the median (1.4826 × their median absolute value)."""
+    return 1.4826 * float(np.median(np.abs(residual)))
+
+
+def median_valid(depth: np.ndarray, box: tuple[int, int, int, int], *, radius_px: int, min_valid: int) -> np.ndarray:
+    """The median of the valid depths about each pixel of ``box`` (u0, u1, v0, v1), 0 where too few are valid."""
+    u0, u1, v0, v1 = box
+    h, w = depth.shape
+    r = radius_px
+    # The box grown by r on each side, the image's outside counted as holes.
+    grown = np.full((v1 - v0 + 2 * r, u1 - u0 + 2 * r), np.nan, np.float32)
+    gu0, gv0 = max(u0 - r, 0), max(v0 - r, 0)
+    src = depth[gv0:min(v1 + r, h), gu0:min(u1 + r, w)]
+    grown[gv0 - (v0 - r):gv0 - (v0 - r) + src.shape[0], gu0 - (u0 - r):gu0 - (u0 - r) + src.shape[1]] = \
+        np.where(valid_mask(src), src, np.nan)
+    windows = sliding_window_view(grown, (2 * r + 1, 2 * r + 1)).reshape(v1 - v0, u1 - u0, -1)
+    ordered = np.sort(windows, axis=-1)  # NaN (holes) sort last
+    count = np.count_nonzero(~np.isnan(ordered), axis=-1)
+    middle = np.take_along_axis(ordered, np.maximum((count - 1) // 2, 0)[..., None], axis=-1)[..., 0]
+    return np.where(count >= min_valid, middle, 0.0).astype(np.float32)
