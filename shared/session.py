@@ -28,6 +28,7 @@ from shared import codec
 from shared.errors import ConfigError, Stopped
 from shared.keys import DEFAULT_PREFIX, Keys
 from shared.malformed import ErrorLog, MalformedCounter
+from shared.stop_signals import restore_handlers, set_on_signals
 
 M = TypeVar("M")
 MODES = ("peer", "client", "router")
@@ -306,16 +307,13 @@ class AgentRuntime:
     def _install_signals(self) -> None:
         if not self._handle_signals or threading.current_thread() is not threading.main_thread():
             return
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old_handlers[sig] = signal.signal(sig, self._on_signal)
+        self._old_handlers = set_on_signals(self.stop, on_signal=self._on_signal)
 
-    def _on_signal(self, signum: int, _frame: Any) -> None:
-        self.log.info("%s: stopping (%s)", self.role, signal.Signals(signum).name)
-        self.stop.set()
+    def _on_signal(self, sig: signal.Signals) -> None:
+        self.log.info("%s: stopping (%s)", self.role, sig.name)
 
     def _close(self) -> None:
-        for sig, handler in self._old_handlers.items():
-            signal.signal(sig, handler)
+        restore_handlers(self._old_handlers)
         self._old_handlers.clear()
         for entity in reversed(self._declared):
             try:

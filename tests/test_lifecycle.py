@@ -31,9 +31,10 @@ def stop_and_time(proc: subprocess.Popen, sig: signal.Signals) -> float:
     try:
         rc = proc.wait(timeout=STOP_WITHIN_S)
     except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        pytest.fail(f"still running {STOP_WITHIN_S} s after {sig.name}")
+        # SIGABRT makes faulthandler (on in lifecycle_env) print every thread's stack: the failure says where it hung.
+        proc.send_signal(signal.SIGABRT)
+        _, err = proc.communicate(timeout=10)
+        pytest.fail(f"still running {STOP_WITHIN_S} s after {sig.name}; its threads:\n{err}")
     assert rc in (0, 130), proc.stderr.read() if proc.stderr else rc
     return time.monotonic() - start
 
@@ -44,10 +45,14 @@ def test_test_agent_stops_within_2s_every_time(zenoh_router, sig):
         proc = subprocess.Popen(
             [sys.executable, "-m", "tests.helpers.bus_peer", "--mode", "client", "--connect", zenoh_router.endpoint,
              "--ident", f"l{run}"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=agent_env(),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=lifecycle_env(),
         )
         assert proc.stdout.readline().strip() == "ready"
         assert stop_and_time(proc, sig) < STOP_WITHIN_S
+
+
+def lifecycle_env() -> dict[str, str]:
+    return {**agent_env(), "PYTHONFAULTHANDLER": "1"}
 
 
 def alive(session, key: str) -> bool:
@@ -68,7 +73,7 @@ def run_agent_cycles(name: str, runs: int, zenoh_router, client_session, tmp_pat
         # run's and the signal would land while the new process is still starting.
         while name != "router" and alive(client_session, key):
             assert time.monotonic() < deadline, f"the previous {name}'s token never went away"
-        proc = subprocess.Popen([sys.executable, "-m", "shared.cli", *args], cwd=REPO, env=agent_env(),
+        proc = subprocess.Popen([sys.executable, "-m", "shared.cli", *args], cwd=REPO, env=lifecycle_env(),
                                 stdout=subprocess.PIPE if name == "router" else subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
         if name != "router":

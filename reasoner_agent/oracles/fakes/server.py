@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import random
-import signal
 import threading
 from collections import deque
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ from reasoner_agent.oracles.fakes.replies import (
     ERROR_STYLES, ChatRequest, completion_body, error_body, read_request, target_responder,
 )
 from shared.cli_parser import CliParser
+from shared.stop_signals import set_on_signals
 
 CHAT_PATHS = ("/v1/chat/completions", "/api/chat")
 MAX_RECORDED = 256
@@ -279,8 +279,7 @@ def main(argv: list[str] | None = None) -> int:
                            error_rate=args.error_rate, error_status=args.error_status,
                            retry_after=args.retry_after, hang_rate=args.hang_rate, seed=args.seed)
     done = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: done.set())
+    set_on_signals(done)
     with server:
         print(f"fake LMM server on {server.base_url} (model {server.model}, delay {server.delay_s} s)", flush=True)
         done.wait()
