@@ -19,7 +19,7 @@ from shared.images import decode_depth_m
 from shared.keys import Keys
 from shared.messages import ArmCommand, Grasp, GraspRequest, Header, PickResult, Pose, RgbdFrame, SimModel, SimState
 from tests.helpers.inbox import Inbox
-from tests.helpers.processes import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env, stop_process
 
 WORLD = "proc"
 SPEED, LIFT = 0.05, 0.12  # m/s, m: the box rises for 2.4 s of sim time
@@ -28,16 +28,6 @@ SPEED, LIFT = 0.05, 0.12  # m/s, m: the box rises for 2.4 s of sim time
 def _spawn(args: list[str], endpoint: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", *args, "--mode", "client", "--connect", endpoint],
                             cwd=REPO, env=agent_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-
-
-def _stop(proc: subprocess.Popen) -> str:
-    proc.terminate()
-    try:
-        _, err = proc.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        _, err = proc.communicate()
-    return err
 
 
 def _box_top_depth_seen(frame: RgbdFrame) -> tuple[float, float]:
@@ -69,7 +59,7 @@ def test_frames_follow_the_world_of_another_process(zenoh_router, client_session
     finally:
         frames.close()
         alive.close()
-        errors = [_stop(p) for p in (camera, world) if p is not None]
+        errors = [stop_process(p, timeout_s=10) for p in (camera, world) if p is not None]
     stamps, measured, expected = map(np.array, zip(*seen))
     assert np.all(np.diff(stamps) >= 0), "frames went back in sim time"
     np.testing.assert_allclose(measured, expected, atol=0.002, err_msg="\n".join(errors))
@@ -233,7 +223,7 @@ def test_frames_show_the_object_the_arm_agent_lifts(zenoh_router, client_session
     finally:
         for inbox in (*inboxes, alive, *([cell] if cell else [])):
             inbox.close()
-        errors = [_stop(p) for p in procs]
+        errors = [stop_process(p, timeout_s=10) for p in procs]
     assert result.success, f"{result.reason}\n" + "\n".join(e[-2000:] for e in errors)
     assert len(seen) >= 10
     heights = [(z - rest_z, top) for z, top in seen if not np.isnan(top)]

@@ -25,7 +25,7 @@ from shared.keys import Keys
 from shared.messages import RgbdFrame
 from shared.session import ZenohSettings, open_session
 from tests.helpers.inbox import Inbox
-from tests.helpers.processes import REPO, agent_env
+from tests.helpers.processes import REPO, agent_env, stop_process
 
 W, H = 640, 480  # 2.15 MB frames: a few seconds of a queue would be hundreds of MB
 RATE_HZ = 30
@@ -58,12 +58,7 @@ def camera(tmp_path):
          "--rate", str(RATE_HZ), "--camera", "slow", "--mode", "peer", "--listen", endpoint],
         cwd=REPO, env=agent_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     yield proc, endpoint
-    proc.terminate()
-    try:
-        proc.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.communicate()
+    stop_process(proc, timeout_s=10)
 
 
 def _frozen_subscriber(endpoint: str, key: str) -> subprocess.Popen:

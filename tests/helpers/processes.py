@@ -35,15 +35,17 @@ class RouterProcess:
         stop_process(self.proc, timeout_s=5)
 
 
-def stop_process(proc: subprocess.Popen, *, timeout_s: float) -> None:
-    """SIGTERM a process still running, then SIGKILL it if it is not gone within ``timeout_s``."""
+def stop_process(proc: subprocess.Popen, *, timeout_s: float) -> str:
+    """SIGTERM a process still running, then SIGKILL it if it is not gone within ``timeout_s``; returns what it
+    wrote to a piped stderr (read meanwhile, so a full pipe cannot keep it from exiting)."""
     if proc.poll() is None:
         proc.terminate()
-        try:
-            proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    try:
+        _, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    return err or ""
 
 
 def start_router(port: int | None = None) -> RouterProcess:
