@@ -94,7 +94,7 @@ def _filtered(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSet
     z = depth_refinement.depth_at(depth, pixel, search_px=config.hole_search_px)
     if z is None:
         return depth
-    half = int(focal_px * settings.window_m / z) + config.hole_search_px + 1
+    half = max(int(1.1 * focal_px * settings.window_m / z), 4) + 1  # the surface window (surface.part_mask)
     return sensor_depth.filtered(depth, pixel, half_px=half)
 
 
