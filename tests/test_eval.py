@@ -8,6 +8,7 @@ import math
 import subprocess
 import sys
 
+from shared.messages import REFINEMENTS
 from tests.helpers.processes import REPO, agent_env
 
 
@@ -32,8 +33,8 @@ def test_eval_one_object_with_ablations(tmp_path):
     assert (tmp_path / "figure-sheet.png").stat().st_size > 0
     assert (tmp_path / "k-sweep.png").stat().st_size > 0
     trials = (tmp_path / "trials.jsonl").read_text().splitlines()
-    assert len(trials) == 1 + 4 + 6 + 4  # full pick + the paper's ablations + each refinement left out + K sweep
-    assert {json.loads(t)["variant"] for t in trials} >= {"no_cell_weights", "no_gripper_width"}
+    assert len(trials) == 1 + 4 + len(REFINEMENTS) + 4  # full pick + paper's ablations + each refinement out + K sweep
+    assert {json.loads(t)["variant"] for t in trials} >= {"no_cell_weights", "no_gripper_width", "no_depth_filter"}
 
 
 def test_eval_rejects_unknown_objects(tmp_path):
