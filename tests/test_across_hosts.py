@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from tests.helpers.processes import REPO, agent_env, stop_process
+from tests.helpers.netns import Hosts, netns_unavailable, sh
+from tests.helpers.processes import REPO
 from tests.helpers.secured import make_pki
 
 TAG = f"og{os.getpid() % 100000}"
@@ -28,22 +28,9 @@ HOSTS = {"robot": 1, "gpu": 2, "op": 3}  # subnet 10.77.N.0/24: the router is .1
 PORT = 7447
 
 
-def sh(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(args, capture_output=True, text=True, timeout=30)
-
-
-def _netns_available() -> str:
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        return "needs root and iproute2"
-    probe = f"{TAG}probe"
-    made = sh("ip", "netns", "add", probe)
-    sh("ip", "netns", "del", probe)
-    return "" if made.returncode == 0 else f"cannot make a network namespace: {made.stderr.strip()}"
-
-
 @pytest.fixture(scope="module")
 def hosts():
-    why = _netns_available()
+    why = netns_unavailable(TAG)
     if why:
         pytest.skip(why)
     router = f"{TAG}-router"
@@ -64,32 +51,6 @@ def hosts():
     finally:
         for ns in (router, *names.values()):
             sh("ip", "netns", "del", ns)
-
-
-class Hosts:
-    """Processes started in the namespaces, stopped on exit."""
-
-    def __init__(self, ns: dict[str, str], logs: Path) -> None:
-        self.ns, self.logs, self.procs = ns, logs, []
-
-    def start(self, host: str, name: str, *argv: str) -> subprocess.Popen:
-        log = open(self.logs / f"{name}.log", "w")
-        proc = subprocess.Popen(["ip", "netns", "exec", self.ns[host], sys.executable, "-m", "shared.cli", *argv],
-                                cwd=REPO, env=agent_env(), stdout=log, stderr=subprocess.STDOUT)
-        self.procs.append((name, proc))
-        return proc
-
-    def run(self, host: str, *argv: str, timeout: float = 240) -> subprocess.CompletedProcess:
-        return subprocess.run(["ip", "netns", "exec", self.ns[host], *argv], cwd=REPO, env=agent_env(),
-                              capture_output=True, text=True, timeout=timeout)
-
-    def check(self) -> None:
-        for name, proc in self.procs:
-            assert proc.poll() is None, f"{name} exited: {(self.logs / f'{name}.log').read_text()[-2000:]}"
-
-    def stop(self) -> None:
-        for _name, proc in reversed(self.procs):
-            stop_process(proc, timeout_s=10)
 
 
 def test_a_secured_pick_across_hosts(hosts, tmp_path) -> None:
