@@ -21,6 +21,7 @@ import dataclasses
 import json
 import sys
 import threading
+import time
 import uuid
 from dataclasses import dataclass
 from typing import Any
@@ -96,17 +97,21 @@ class CommandRequest:
 
 
 class ArmPresence:
-    """Whether the arm's liveliness token is on the bus, from a liveliness subscriber with history."""
+    """Whether the arm's liveliness token is on the bus, from a liveliness subscriber with history. A token
+    that goes and comes back within ``grace_s`` (a router restart, a link lost and back: every token of the
+    bus goes with the session) is the arm still there."""
 
-    def __init__(self, rt: AgentRuntime, arm: str) -> None:
-        self.arm, self.key = arm, rt.keys.alive("arm", arm)
+    def __init__(self, rt: AgentRuntime, arm: str, *, grace_s: float) -> None:
+        self.arm, self.key, self.grace_s = arm, rt.keys.alive("arm", arm), grace_s
         self._present = False
+        self._gone_s = 0.0  # monotonic time the token went
         self._cond = threading.Condition()
         rt.declare(rt.session.liveliness().declare_subscriber(self.key, self._on_token, history=True))
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         with self._cond:
             self._present = sample.kind == zenoh.SampleKind.PUT
+            self._gone_s = time.monotonic()
             self._cond.notify_all()
 
     def wait(self, timeout_s: float) -> None:
@@ -117,10 +122,12 @@ class ArmPresence:
                             f"{self.key}); start one with: oracle-grasp arm --arm {self.arm}")
 
     def check(self) -> None:
-        """Raise NoArm if the arm left the bus (a watchdog while waiting for its answer)."""
+        """Raise NoArm if the arm left the bus and did not come back within the grace (a watchdog while
+        waiting for its answer)."""
         with self._cond:
-            if not self._present:
-                raise NoArm(f"arm {self.arm!r} left the bus before answering")
+            if not self._present and time.monotonic() - self._gone_s > self.grace_s:
+                raise NoArm(f"arm {self.arm!r} left the bus before answering and was not back within "
+                            f"{self.grace_s:g} s (--arm-timeout)")
 
 
 def new_request_id() -> str:
@@ -129,7 +136,7 @@ def new_request_id() -> str:
 
 def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> int:
     """Send the command, wait for its answer if asked, print it; the exit status."""
-    presence = ArmPresence(rt, req.arm)
+    presence = ArmPresence(rt, req.arm, grace_s=req.arm_timeout_s)
     presence.wait(req.arm_timeout_s)
 
     def watchdog() -> None:
@@ -230,7 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=180.0, metavar="S",
                    help="seconds to wait for each answer (each pick of auto) (default: 180)")
     p.add_argument("--arm-timeout", type=float, default=10.0, metavar="S",
-                   help="seconds to wait for the router and the arm to be on the bus (default: 10)")
+                   help="seconds to wait for the router and the arm to be on the bus, and for an arm whose token went "
+                        "(a router restart) to come back (default: 10)")
     p.add_argument("--json", action="store_true", help="print each answer as one JSON object per line")
     p.add_argument("--signing-key", default="", metavar="OPERATOR.key",
                    help="sign the command with this Ed25519 key (oracle-grasp keys make operator --out DIR): an arm "

@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from tests.helpers.processes import REPO, agent_env, stop_process
@@ -54,8 +55,26 @@ class Hosts:
         for name, proc in self.procs:
             assert proc.poll() is None, f"{name} exited: {self.log(name)[-2000:]}"
 
+    def kill(self, name: str) -> None:
+        """SIGKILL process ``name`` (a crash: no goodbye) and forget it."""
+        for entry in [e for e in self.procs if e[0] == name]:
+            entry[1].kill()
+            entry[1].wait(10)
+            self.procs.remove(entry)
+
     def log(self, name: str) -> str:
         return (self.logs / f"{name}.log").read_text(errors="replace")
+
+    def wait_line(self, name: str, text: str, *, timeout_s: float, since: int = 0) -> int:
+        """Wait until ``name``'s log has a line holding ``text`` past offset ``since``; the offset after it."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            log = self.log(name)
+            at = log.find(text, since)
+            if at >= 0:
+                return log.find("\n", at) + 1 or len(log)
+            assert time.monotonic() < deadline, f"{name} never logged {text!r}: {log[-2000:]}"
+            time.sleep(0.02)  # polling the log for the line, bounded by the deadline
 
     def stop(self) -> None:
         for _name, proc in reversed(self.procs):
