@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -183,3 +184,28 @@ def test_auto_prints_one_line_per_pick(hand_cell):
     lines = done.stdout.splitlines()
     assert len(lines) == 2 and lines[0].split()[0].endswith("-1") and lines[1].split()[0].endswith("-2")
     assert done.returncode == (0 if all("SUCCEEDED" in line for line in lines) else 1)
+
+
+def test_an_arm_whose_token_goes_counts_as_gone_only_past_the_grace(client_settings):
+    """A router restart takes every token with it: the arm is still there if its token is back in time."""
+    from shared.clients.command import ArmPresence, NoArm
+    from shared.session import AgentRuntime
+
+    key = Keys().alive("arm", "panda")
+    with AgentRuntime(role="operator", settings=client_settings, handle_signals=False) as rt, \
+            open_session(client_settings) as arm_side:
+        presence = ArmPresence(rt, "panda", grace_s=0.5)
+        token = arm_side.liveliness().declare_token(key)
+        presence.wait(10)
+        token.undeclare()
+        with presence._cond:  # the watchdog has seen it go
+            assert presence._cond.wait_for(lambda: not presence._present, 10)
+        presence.check()  # just went: within the grace
+        token = arm_side.liveliness().declare_token(key)
+        presence.wait(10)
+        token.undeclare()
+        with pytest.raises(NoArm, match="not back within 0.5 s"):
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:
+                presence.check()
+                time.sleep(0.05)  # polling the watchdog as the command does, bounded by the deadline
