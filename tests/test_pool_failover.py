@@ -12,9 +12,10 @@ import time
 from contextlib import ExitStack, contextmanager
 
 import pytest
+import zenoh
 
 from reasoner_agent.oracles.fakes.server import FakeLmmServer
-from shared.clients.synthetic import SyntheticWorkcell
+from shared.clients.synthetic import SyntheticWorkcell, synthetic_frame
 from shared.keys import Keys
 from shared.messages import Grasp
 from shared.pool_messages import GraspClaim
@@ -26,15 +27,20 @@ from tests.helpers.processes import REPO, agent_env
 KEYS = Keys()
 
 
+def start_reasoner(endpoint: str, base_url: str, ident: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "reasoner_agent", "--mode", "client", "--connect", endpoint, "--ident", ident,
+         "--oracle", "openai", "--base-url", base_url, "--model", "fake-vision", "--no-overlay"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO, env=agent_env())
+
+
 @contextmanager
 def reasoner_processes(endpoint: str, base_url: str, idents: list[str]):
+    """The reasoners, by ident; a test may replace one (a restart): the dict's processes are stopped."""
     procs: dict[str, subprocess.Popen] = {}
     try:
         for ident in idents:
-            procs[ident] = subprocess.Popen(
-                [sys.executable, "-m", "reasoner_agent", "--mode", "client", "--connect", endpoint, "--ident", ident,
-                 "--oracle", "openai", "--base-url", base_url, "--model", "fake-vision", "--no-overlay"],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO, env=agent_env())
+            procs[ident] = start_reasoner(endpoint, base_url, ident)
         yield procs
     finally:
         for proc in procs.values():
@@ -103,3 +109,59 @@ def test_twenty_picks_with_a_reasoner_killed_midway(client_settings, zenoh_route
     (dead, survivor, seconds), = failover
     assert dead != survivor and seconds < 2.0
     print(f"failover: {seconds * 1000:.0f} ms from the kill of {dead} to the claim by {survivor}")
+
+
+class StreamingCamera(threading.Thread):
+    """A camera at 5 Hz: a fresh synthetic frame every 0.2 s, so a reasoner that (re)joins has one to run on."""
+
+    def __init__(self, rt, camera: str) -> None:
+        super().__init__(daemon=True)
+        self.rt, self.camera, self.stop = rt, camera, threading.Event()
+
+    def run(self) -> None:
+        seq = 0
+        while not self.stop.is_set():
+            seq += 1
+            self.rt.put(KEYS.camera_rgbd(self.camera), synthetic_frame(self.camera, seq=seq, stamp_ns=time.time_ns()))
+            self.stop.wait(0.2)  # the camera's rate, not synchronisation
+
+
+def test_a_lone_reasoner_killed_mid_request_and_back_is_asked_again(client_settings, zenoh_router):
+    """The only reasoner is SIGKILLed 0.1 s into the request and started again 2.6 s later: the requester asks
+    it again when its token is back, and the grasp comes well within the budget."""
+    with ExitStack() as stack:
+        server = stack.enter_context(FakeLmmServer(delay_s=0.3))
+        rt = stack.enter_context(AgentRuntime(role="cell", ident="fault-test", settings=client_settings,
+                                              handle_signals=False))
+        claims = Inbox(rt.session, KEYS.pool_claim("*"), GraspClaim)
+        procs = stack.enter_context(reasoner_processes(zenoh_router.endpoint, server.base_url, ["ra"]))
+        wait_members(rt.session, 1)
+        camera = StreamingCamera(rt, "cellcam")
+        camera.start()
+        stack.callback(camera.stop.set)
+        fault: dict[str, float] = {}
+
+        def kill_and_restart() -> None:
+            claims.wait_for(lambda k, c, _: c.request_id == "pick#1", timeout_s=60)
+            camera.stop.wait(0.1)  # the fault's schedule: 0.1 s into the request
+            procs["ra"].kill()
+            procs["ra"].wait()
+            camera.stop.wait(2.6)  # back 2.6 s later
+            tokens = Inbox(rt.session, KEYS.pool_member("ra"), liveliness=True)
+            procs["ra"] = start_reasoner(zenoh_router.endpoint, server.base_url, "ra")
+            fault["restarted"] = time.monotonic()
+            tokens.wait_for(lambda k, v, kind: kind == zenoh.SampleKind.PUT, timeout_s=60)
+            fault["back"] = time.monotonic()
+            tokens.close()
+
+        killer = threading.Thread(target=kill_and_restart, daemon=True)
+        killer.start()
+        asked = time.monotonic()
+        grasp = SyntheticWorkcell(rt, camera="cellcam").client.request_grasp(
+            not_before_ns=time.time_ns(), timeout_s=60, request_id="pick#1")
+        answered = time.monotonic()
+        killer.join(10)
+    assert grasp.status == "ok" and grasp.attempt >= 1, grasp
+    print(f"\nlone reasoner killed 0.1 s into a request, back 2.6 s later: asked again (attempt {grasp.attempt}); "
+          f"grasp {answered - fault['back']:.2f} s after its token was back ({answered - fault['restarted']:.2f} s after "
+          f"the restart), {answered - asked:.2f} s after the request")
