@@ -135,3 +135,5 @@ def test_sigkill_loses_at_most_the_last_second(zenoh_router, client_settings, tm
     assert len(old_enough) >= 150
     assert recovered[: len(old_enough)] == old_enough  # in order, none missing
     assert recovered == list(range(len(recovered)))
+    lost_s = killed_at - publisher.put_at[recovered[-1]]
+    print(f"\nrecorder SIGKILLed: the last {lost_s:.2f} s before the kill lost; {len(recovered)} messages recovered")
