@@ -111,6 +111,7 @@ def clean_links(cell):
 
 
 def _delay_and_loss(cell: Cell, *, baseline: int, impaired: int) -> None:
+    cell.picks(1)  # a first pick warms every agent up: not part of the baseline
     before = cell.picks(baseline)
     dropped_before = sum(cell.links.stats(h)[1] for h in ("robot", "gpu"))
     for host in ("robot", "gpu"):
