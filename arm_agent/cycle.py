@@ -117,6 +117,7 @@ class PickCycle:
         asked = time.perf_counter()
         try:
             got = self._await(expect, halted)
+            unanswered = self.watch.unanswered() if self.watch is not None and got is None else ""
         finally:
             if self.watch is not None:
                 self.watch.end()
@@ -124,8 +125,7 @@ class PickCycle:
         if got is None:
             if halted.is_set():
                 return self.publish_stopped(request_id, "stopped while waiting for a grasp")
-            return self.outbox.result(request_id, PickStatus.TIMEOUT, f"no grasp for request {request_id} within "
-                                      f"{self.config.grasp_timeout_s:g} s; the arm stays where it is", timings_s=timings)
+            return self.publish_timeout(request_id, unanswered, timings)
         arrived_wall_ns, grasp = got
         return self._execute(grasp, expect, arrived_wall_ns, halted, camera=scene_camera, timings=timings,
                              started=started)
@@ -133,6 +133,12 @@ class PickCycle:
     def publish_stopped(self, request_id: str, reason: str) -> PickResult:
         self.outbox.state(ArmMode.STOPPED, force=True)
         return self.outbox.result(request_id, PickStatus.STOPPED, reason)
+
+    def publish_timeout(self, request_id: str, unanswered: str, timings: dict[str, float]) -> PickResult:
+        """No grasp by the deadline; ``unanswered`` says what the pool did (who serves it, or nobody)."""
+        why = f" ({unanswered})" if unanswered else ""
+        return self.outbox.result(request_id, PickStatus.TIMEOUT, f"no grasp for request {request_id} within "
+                                  f"{self.config.grasp_timeout_s:g} s{why}; the arm stays where it is", timings_s=timings)
 
     def publish_refused(self, request_id: str, reason: str) -> PickResult:
         return self.outbox.result(request_id, PickStatus.REFUSED, reason)

@@ -38,6 +38,7 @@ class RequestWatch:
         self._asked_s = 0.0
         self._claimant = ""
         self._why = ""  # set when the request should be asked again
+        self._empty_since_s = time.monotonic()  # when the pool last became empty (while it is)
         self.asked_again = 0
         rt.subscribe(rt.keys.pool_claim("*"), GraspClaim, self._on_claim)
         rt.declare(rt.session.liveliness().declare_subscriber(rt.keys.pool_member("*"), self._on_token, history=True))
@@ -59,6 +60,21 @@ class RequestWatch:
     def members(self) -> set[str]:
         with self._lock:
             return set(self._members)
+
+    def unanswered(self) -> str:
+        """Why the current request has no answer yet, for a timeout's reason: no reasoner in the pool (for how
+        long), none claimed the attempt, or which one serves it."""
+        with self._lock:
+            req, claimant, members = self._request, self._claimant, len(self._members)
+            empty_s = time.monotonic() - self._empty_since_s
+        if req is None:
+            return ""
+        again = f"; asked {req.attempt + 1} times" if req.attempt else ""
+        if not members:
+            return f"no reasoner in the pool for the last {empty_s:.1f} s{again}"
+        if claimant:
+            return f"reasoner {claimant} serves attempt {req.attempt} and has not answered{again}"
+        return f"none of {members} reasoners claimed attempt {req.attempt}{again}"
 
     def due(self) -> tuple[GraspRequest, str] | None:
         """(the request to put again, why) when it should be asked again now, else None; the watch then follows
@@ -88,6 +104,8 @@ class RequestWatch:
         with self._lock:
             if sample.kind == zenoh.SampleKind.DELETE:
                 self._members.discard(ident)
+                if not self._members:
+                    self._empty_since_s = time.monotonic()
                 if self._request is not None and self._claimant in (ident, ""):
                     self._why = f"reasoner {ident} went away" if self._claimant else \
                         f"reasoner {ident} went away before any reasoner claimed the request"

@@ -249,3 +249,27 @@ def test_the_arm_maps_bus_camera_names_to_its_scene_cameras():
     assert ArmConfig().bus_camera("hand") == "hand"
     with pytest.raises(ConfigError, match="camera-prefix"):
         ArmConfig(camera_prefix="a/b")
+
+
+def test_a_pick_nobody_answers_times_out_saying_what_the_pool_did(client_settings, client_session):
+    """The serving reasoner goes and none comes back: the timeout says the pool is empty; a reasoner that
+    claims and never answers is named."""
+    from tests.helpers.arm_bus import CAMERA, agent_bus, command, result_for
+
+    with agent_bus(client_settings, client_session, grasp_timeout_s=1.5) as (_, reasoner, results, _s, _t):
+        token = client_session.liveliness().declare_token(KEYS.pool_member("doomed"))
+        command(client_session, "pick", request_id="p1", camera=CAMERA)
+        reasoner.requests.get()
+        put(client_session, KEYS.pool_claim(CAMERA), GraspClaim(header=Header.now(), request_id="p1", attempt=0,
+                                                                camera=CAMERA, reasoner="doomed"))
+        token.undeclare()
+        gone = result_for(results, "p1")
+        token = client_session.liveliness().declare_token(KEYS.pool_member("mute"))
+        command(client_session, "pick", request_id="p2", camera=CAMERA)
+        reasoner.requests.get()
+        put(client_session, KEYS.pool_claim(CAMERA), GraspClaim(header=Header.now(), request_id="p2", attempt=0,
+                                                                camera=CAMERA, reasoner="mute"))
+        mute = result_for(results, "p2")
+        token.undeclare()
+    assert gone.status == "timeout" and "no reasoner in the pool for the last" in gone.reason, gone.reason
+    assert mute.status == "timeout" and "reasoner mute serves attempt 0 and has not answered" in mute.reason, mute.reason

@@ -185,7 +185,8 @@ class WorkcellClient:
                     return self.grasps.wait(lambda g: g.request_id == request_id, ASK_AGAIN_PERIOD_S, "grasp")
                 except StepTimeout:
                     if time.monotonic() > deadline:
-                        raise StepTimeout(f"no Grasp for {request_id} within {timeout_s:.0f} s") from None
+                        raise StepTimeout(f"no Grasp for {request_id} within {timeout_s:.0f} s "
+                                          f"({self.watch.unanswered()})") from None
                 if (due := self.watch.due()) is not None:
                     self.rt.put(self.rt.keys.request(self.camera), due[0])
         finally:
