@@ -22,7 +22,8 @@ Each refinement is a switch (:data:`shared.messages.REFINEMENTS`):
   the raw one: a real sensor's noise would otherwise send the paper's
   least-depth search to a noise spike in front of the surface and fill the
   part mask with table pixels, and its holes would leave no depth at the
-  point.
+  point. Patches of the part mask smaller than 8 x 8 mm are taken for
+  the noise they are (a point on the table would move to one of them).
 """
 
 from __future__ import annotations
@@ -37,6 +38,9 @@ from reasoner_agent.method import sensor_depth
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.surface import Surface, SurfaceSettings, run_along, surface_at, top_axis
 from shared.projection import wrap_half_turn
+
+
+SPECK_M = 0.008  # depth_filter: part patches under 8 x 8 mm are noise (the filtered table's run to 12 px, ~3.5 mm)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,6 +65,8 @@ def place(depth: np.ndarray, pixel: tuple[float, float], angle_rad: float, *, fo
     settings = SurfaceSettings()
     if "depth_filter" in refinements:
         depth = _filtered(depth, pixel, focal_px=focal_px, settings=settings, config=config)
+        # The filtered table still has specks of a few pixels over the part threshold; none is a part.
+        settings = SurfaceSettings(min_part_m=SPECK_M)
     z_p = depth_refinement.depth_at(depth, pixel, search_px=config.hole_search_px) or 0.0
     if "depth_on_part" in refinements:
         at, note = pixel, ""

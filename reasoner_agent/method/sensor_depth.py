@@ -17,12 +17,15 @@ where it is (the median sides with the majority), and a hole with enough
 measured neighbours takes their depth. A pixel with fewer than
 ``min_valid`` measured neighbours stays a hole. The median would also round
 off the rims of parts thinner than the square (a mug's handle), which costs
-on a depth map without noise: where the noise measured about the median is
-under a millimetre (a perfect render; a sensor's 1 mm steps alone are
-0.3 mm), the measured pixels keep their values and only holes are filled.
+on a depth map without noise: where the noise (:func:`noise_m`) is under a
+millimetre (a perfect render; a sensor's 1 mm steps alone are
+0.3 mm), the measured pixels keep their values and only holes are filled,
+and a quiet map without holes is not touched at all.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -32,28 +35,48 @@ from reasoner_agent.method.depth import valid_mask
 
 def filtered(depth: np.ndarray, pixel: tuple[float, float], *, half_px: int, radius_px: int = 3,
              min_valid: int = 6, quiet_m: float = 0.001) -> np.ndarray:
-    """A copy of ``depth`` (metres) whose square of half side ``half_px``
-    about ``pixel`` is median-filtered over valid pixels (0 where fewer than
+    """``depth`` (metres) whose square of half side ``half_px`` about
+    ``pixel`` is median-filtered over valid pixels (0 where fewer than
     ``min_valid`` of a pixel's neighbours are valid); the rest is as given.
-    When the square's noise (measured about the median) is under ``quiet_m``,
-    its measured pixels keep their values and only its holes are filled."""
+    When the square's noise is under ``quiet_m``, its measured pixels keep
+    their values and only its holes are filled (no holes: ``depth`` itself)."""
     h, w = depth.shape
     u = min(max(int(round(pixel[0])), 0), w - 1)
     v = min(max(int(round(pixel[1])), 0), h - 1)
-    u0, u1, v0, v1 = max(u - half_px, 0), min(u + half_px + 1, w), max(v - half_px, 0), min(v + half_px + 1, h)
+    box = (max(u - half_px, 0), min(u + half_px + 1, w), max(v - half_px, 0), min(v + half_px + 1, h))
+    return _filtered_box(depth, box, radius_px=radius_px, min_valid=min_valid, quiet_m=quiet_m)
+
+
+def filtered_map(depth: np.ndarray, *, radius_px: int = 3, min_valid: int = 6, quiet_m: float = 0.001) -> np.ndarray:
+    """The whole of ``depth`` filtered as :func:`filtered` filters a square."""
+    h, w = depth.shape
+    return _filtered_box(depth, (0, w, 0, h), radius_px=radius_px, min_valid=min_valid, quiet_m=quiet_m)
+
+
+def _filtered_box(depth: np.ndarray, box: tuple[int, int, int, int], *, radius_px: int, min_valid: int,
+                  quiet_m: float) -> np.ndarray:
+    u0, u1, v0, v1 = box
+    raw = np.asarray(depth[v0:v1, u0:u1], dtype=np.float32)
+    ok = valid_mask(raw)
+    quiet = noise_m(raw, ok) < quiet_m
+    if quiet and ok.all():
+        return depth
+    median = median_valid(depth, box, radius_px=radius_px, min_valid=min_valid)
     out = np.array(depth, dtype=np.float32, copy=True)
-    raw = out[v0:v1, u0:u1]
-    median = median_valid(depth, (u0, u1, v0, v1), radius_px=radius_px, min_valid=min_valid)
-    measured = valid_mask(raw) & (median > 0)
-    if measured.any() and noise_m(raw[measured] - median[measured]) < quiet_m:
-        median = np.where(valid_mask(raw), raw, median)  # a quiet map keeps its values; only holes are filled
-    out[v0:v1, u0:u1] = median
+    out[v0:v1, u0:u1] = np.where(ok, raw, median) if quiet else median  # a quiet map keeps what it measured
     return out
 
 
-def noise_m(residual: np.ndarray) -> float:
-    """The noise's standard deviation from residuals about the median (1.4826 × their median absolute value)."""
-    return 1.4826 * float(np.median(np.abs(residual)))
+def noise_m(depth: np.ndarray, valid: np.ndarray) -> float:
+    """The depth noise's standard deviation (m), from second differences of
+    three measured pixels in a row: they cancel a sloping surface, and for
+    independent noise of σ they spread σ·√6; their median absolute value
+    (× 1.4826) ignores the few that straddle an edge. 0 when none."""
+    both = valid[:, 2:] & valid[:, 1:-1] & valid[:, :-2]
+    if not both.any():
+        return 0.0
+    second = (depth[:, 2:] - 2.0 * depth[:, 1:-1] + depth[:, :-2])[both]
+    return 1.4826 * float(np.median(np.abs(second))) / math.sqrt(6.0)
 
 
 def median_valid(depth: np.ndarray, box: tuple[int, int, int, int], *, radius_px: int, min_valid: int) -> np.ndarray:

@@ -42,6 +42,7 @@ class SurfaceSettings:
     min_height_m: float = 0.004  # a pixel this much nearer than the table is on a part
     band_m: float = 0.006  # the top surface: depths within this of the point's
     reach_m: float = 0.03  # how far below the point the fingers close
+    min_part_m: float = 0.0  # > 0: a part patch of less area than this side squared is a speck of noise, not a part
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -84,7 +85,17 @@ def part_mask(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSet
     table = float(np.partition(values, k)[k])  # the percentile, without sorting the window
     with np.errstate(invalid="ignore"):
         part = valid & (win < table - settings.min_height_m)
+    if settings.min_part_m > 0.0:
+        part = _without_specks(part, min_area_px=(settings.min_part_m * focal_px / z_guess) ** 2)
     return win, origin, part, table
+
+
+def _without_specks(part: np.ndarray, *, min_area_px: float) -> np.ndarray:
+    """``part`` less its 8-connected patches smaller than ``min_area_px``."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(part.astype(np.uint8), connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_area_px
+    keep[0] = False  # the background label
+    return keep[labels] if count > 1 else part
 
 
 def surface_at(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSettings) -> Surface | None:

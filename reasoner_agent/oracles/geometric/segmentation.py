@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from reasoner_agent.method import sensor_depth
 from reasoner_agent.oracles.geometric.background import separate_from_background, textured_border
 from shared.errors import ConfigError
 
@@ -107,7 +108,9 @@ def find_object(rgb: np.ndarray, depth: np.ndarray | None, config: SegmentationC
     (same size, metres, 0/NaN = hole, or None)."""
     min_area = config.min_object_frac * rgb.shape[0] * rgb.shape[1]
     if depth is not None:
-        found = _depth_foreground(depth, config)
+        # A real sensor's holes (beside edges, on dark parts) cut the object apart and its noise raises its
+        # top: the plane and the mask are found on the depth median-filtered over its valid pixels.
+        found = _depth_foreground(sensor_depth.filtered_map(depth), config)
         if found is not None:
             mask, height = found
             component = principal_component(mask, min_area=min_area)
