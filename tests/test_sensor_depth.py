@@ -16,13 +16,14 @@ import pytest
 
 from arm_agent.objects import object_names
 from arm_agent.truth import camera_frame
-from arm_agent.world import World
+from arm_agent.world import World, WorldConfig
 from camera_agent.render import RenderConfig, SceneRenderer, load_model
 from camera_agent.sensor import SensorConfig, apply_sensor
 from reasoner_agent.method import depth as depth_refinement
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.refined import place
 from reasoner_agent.method.sensor_depth import filtered
+from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig, find_object, resize_to, work_scale
 from shared.annotations import project_annotations
 from shared.messages import REFINEMENTS
 
@@ -30,21 +31,21 @@ ALL = frozenset(REFINEMENTS)
 CONFIG = MethodConfig()
 
 
-def realistic_frame(name: str, seed: int):
-    """(depth through the realistic sensor, focal px, first annotation) of a library scene."""
-    world = World(seed=seed, object_name=name)
+def rendered(name: str, seed: int, *, room: str = "plain"):
+    """(render, realistic rgb, realistic depth, focal px, first annotation) of a library scene."""
+    world = World(WorldConfig(room=room), seed=seed, object_name=name)
     sim = world.to_sim_model("test")
     with SceneRenderer(load_model(sim.mjcf, assets=sim.assets), RenderConfig(camera="overhead")) as renderer:
         renderer.set_state(world.qpos)
         view = renderer.render()
-    _, depth = apply_sensor(view.rgb, view.depth_m, config=SensorConfig(kind="realistic"), stamp_ns=world.time_ns)
+    rgb, depth = apply_sensor(view.rgb, view.depth_m, config=SensorConfig(kind="realistic"), stamp_ns=world.time_ns)
     frame = camera_frame(world.model, world.data, "overhead", stamp_ns=world.time_ns)
-    return depth, frame.intrinsics.fx, project_annotations(sim, world.qpos, frame).annotations[0]
+    return view, rgb, depth, frame.intrinsics.fx, project_annotations(sim, world.qpos, frame).annotations[0]
 
 
 @pytest.mark.parametrize("name", ["wrench", "stapler"])
 def test_on_a_realistic_frame_the_filtered_depth_is_the_surface_and_the_least_depth_is_in_front(name):
-    depth, focal, a = realistic_frame(name, 5000 + object_names().index(name))
+    _, _, depth, focal, a = rendered(name, 5000 + object_names().index(name))
     pixel = (a.u - 0.5, a.v - 0.5)  # annotations count pixel edges, the depth steps pixel centres
     paper = depth_refinement.refine(depth, pixel, focal_px=focal, r_ee_m=CONFIG.r_ee_m, samples=CONFIG.depth_samples,
                                     tie_m=CONFIG.depth_tie_m, search_px=CONFIG.hole_search_px)
@@ -78,3 +79,19 @@ def test_a_quiet_map_keeps_its_values_and_only_fills_its_holes():
     out = filtered(holed, (40, 40), half_px=35)
     assert out[10, 10] == pytest.approx(0.9)
     assert np.array_equal(out[holed > 0], holed[holed > 0])
+
+
+def test_the_geometric_oracle_finds_a_dark_object_through_the_holes_of_a_realistic_frame():
+    """The black frying pan on a wood table: the sensor drops most of its depth (dark) and its rim (edges);
+    on the valid-median depth the object found is the one the perfect render shows (IoU 0.16 on raw depth)."""
+    view, rgb, depth, _, _ = rendered("frying pan", 5001, room="textured")
+    config = SegmentationConfig()
+    masks = []
+    for colour, z in ((view.rgb, view.depth_m), (rgb, depth)):
+        scale = work_scale(colour.shape, config.work_side_px)
+        found = find_object(resize_to(np.ascontiguousarray(colour), scale),
+                            resize_to(np.asarray(z, np.float32), scale, nearest=True), config)
+        assert found.source == "depth"
+        masks.append(found.mask)
+    ideal, real = masks
+    assert (ideal & real).sum() / (ideal | real).sum() > 0.85
