@@ -1,18 +1,22 @@
 """``oracle-grasp router``: a Zenoh router run from Python (no zenohd needed).
 
 Agents in client mode connect to it; it routes samples, queries and
-liveliness between them.
+liveliness between them. With access control configured it logs every
+denied action and failed login (shared.router_audit).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
+import os
 import sys
 
 from shared.cli_parser import CliParser
 from shared.errors import ConfigError, Stopped
 from shared.keys import DEFAULT_PREFIX
 from shared.logs import setup_logging
+from shared.router_audit import AccessAudit, ZenohLogPipe
 from shared.session import AgentRuntime, ZenohSettings
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
@@ -37,10 +41,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
     listen = tuple(args.listen) or (() if args.zenoh_config else (DEFAULT_LISTEN,))
+    audit = AccessAudit(logging.getLogger("oracle.router.access"), verbatim="RUST_LOG" in os.environ)
     try:
         settings = ZenohSettings(mode="router", listen=listen, connect=tuple(args.connect),
                                  config_file=args.zenoh_config, prefix=args.prefix)
-        with AgentRuntime(role="router", settings=settings) as rt:
+        with ZenohLogPipe(audit), AgentRuntime(role="router", settings=settings) as rt:
             rt.log.info("router listening on %s", ", ".join(listen) or "(from config)")
             print(f"router ready: {' '.join(listen)}", flush=True)
             rt.wait()

@@ -26,7 +26,7 @@ def secured(pki):
     try:
         for role in ROLES:
             sessions[role] = open_session(ZenohSettings(connect=(endpoint,), config_file=str(pki / f"{role}.json5")))
-        yield {**sessions, "endpoint": endpoint}
+        yield {**sessions, "endpoint": endpoint, "router": router}
     finally:  # the router goes even when a session could not open
         for s in sessions.values():
             s.close()
@@ -115,3 +115,19 @@ def test_a_certificate_from_another_ca_is_refused(secured, tmp_path) -> None:
     endpoint = secured["endpoint"]
     with pytest.raises(Exception, match="[Cc]onnect|session"):
         open_session(ZenohSettings(mode="client", connect=(endpoint,), config_file=str(other / "camera.json5")))
+
+
+def test_the_router_logs_a_denied_put_once_with_who_where_and_what(secured) -> None:
+    key = KEYS.arm_command("logged")
+    for _ in range(50):
+        secured["camera"].put(key, b"forged")
+    log = secured["router"].log
+    line = log.wait_for(rf"denied put on {key} from CN=camera at tls/127\.0\.0\.1:\d+ \(1 so far\)")
+    assert "WARNING" in line
+    inbox = Inbox(secured["arm"], key)
+    try:
+        only_allowed_arrive(inbox, lambda p: secured["operator"].put(key, p), lambda p: None)
+    finally:
+        inbox.close()
+    assert len(log.matching(f"denied put on {key}")) == 1  # 50 denials, one line (then one per 10 s)
+    assert not log.matching(f"denied .* on {key} from CN=operator")

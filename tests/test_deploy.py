@@ -77,12 +77,14 @@ def test_usrpwd_and_access_control(pki_with_logins, tmp_path):
         wrong.write_text((out / "camera-login.json5").read_text().replace('password: "', 'password: "x'))
         with pytest.raises(ConfigError):
             session("camera", wrong)
+        router.log.wait_for(r"WARNING .*failed login: user 'camera' from tls/127\.0\.0\.1:\d+: invalid password")
         with session("camera") as camera, session("operator") as operator, session("recorder") as recorder:
             inbox = Inbox(recorder, KEYS.arm_command("panda"))
             seen = only_allowed_arrive(inbox, lambda p: operator.put(KEYS.arm_command("panda"), p),
                                        lambda p: camera.put(KEYS.arm_command("panda"), p))
             inbox.close()
         assert b"forged" not in seen
+        router.log.wait_for(rf"denied put on {KEYS.arm_command('panda')} from user camera at tls/127\.0\.0\.1:\d+")
     finally:
         router.terminate()
         router.wait(10)

@@ -3,8 +3,11 @@ that a denied sample never arrives (a denied put is dropped silently at the rout
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 from shared.keys import Keys
@@ -21,13 +24,43 @@ def make_pki(out: Path, *names: str) -> Path:
     return out
 
 
+class LogLines:
+    """A process's log (its stderr), drained by a thread so the process never blocks on a full pipe, and
+    searchable: :meth:`wait_for` waits for a line matching a pattern."""
+
+    def __init__(self, stream) -> None:
+        self.lines: list[str] = []
+        self._cond = threading.Condition()
+        threading.Thread(target=self._drain, args=(stream,), daemon=True).start()
+
+    def _drain(self, stream) -> None:
+        for line in stream:
+            with self._cond:
+                self.lines.append(line.rstrip("\n"))
+                self._cond.notify_all()
+
+    def matching(self, pattern: str) -> list[str]:
+        with self._cond:
+            return [line for line in self.lines if re.search(pattern, line)]
+
+    def wait_for(self, pattern: str, *, timeout_s: float = 10.0) -> str:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while not (found := [line for line in self.lines if re.search(pattern, line)]):
+                if not self._cond.wait(deadline - time.monotonic()) and time.monotonic() >= deadline:
+                    raise AssertionError(f"no log line matches {pattern!r}; the log:\n" + "\n".join(self.lines))
+            return found[0]
+
+
 def start_secured_router(pki: Path, endpoint: str, *, config: str = "router.json5") -> subprocess.Popen:
+    """The router of ``pki/config`` on ``endpoint``; its log is ``router.log`` (a :class:`LogLines`)."""
     router = subprocess.Popen([sys.executable, "-m", "shared.cli", "router", "--config", str(pki / config),
                                "--listen", endpoint], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = router.stdout.readline()
     if not line.startswith("router ready"):
         router.kill()
         raise RuntimeError(f"the router did not start: {line!r} {router.stderr.read()}")
+    router.log = LogLines(router.stderr)
     return router
 
 
