@@ -36,6 +36,15 @@ MODES = ("peer", "client", "router")
 # whole connect/retry map).
 CLIENT_ATTEMPT_MS = 1000
 CELL_RETRY = {"period_init_ms": 100, "period_max_ms": 250, "period_increase_factor": 2}
+# A raw frame (~2.1 MB) crosses a link as ~43 batches (48 KiB on TLS). With Zenoh's defaults (2 batches
+# queued per priority; a message dropped once its fragments waited 50 ms in all), 12-24 % of raw frames
+# with congestion control DROP were lost on loopback TLS with the CPU busy, at the camera and again at the
+# router; 16 batches (Zenoh's most) and 100 ms (a frame period at 10 Hz) lost 0-2 % (bench/bench_frames_tls.py).
+# A reader that stops is still no stall: once a queue is full, DROP samples go at once until it drains.
+CELL_TX = {
+    "transport/link/tx/queue/size/data": 16,
+    "transport/link/tx/queue/congestion_control/drop/max_wait_before_drop_fragments": 100_000,  # µs
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,11 +151,17 @@ def build_config(settings: ZenohSettings) -> zenoh.Config:
         conf.insert_json5("scouting/multicast/enabled", "false")
     if _unset(conf, "connect/retry"):  # a file's own retry settings are kept
         conf.insert_json5("connect/retry", json.dumps(CELL_RETRY))
+    for path, value in CELL_TX.items():
+        if conf.get_json(path) == ZENOH_DEFAULTS.get_json(path):  # a file's own other value is kept
+            conf.insert_json5(path, json.dumps(value))
     if config_mode(conf) == "client" and _unset(conf, "connect/timeout_ms"):
         # Short attempts, retried by open_session, so that a client started
         # before its router waits for it and still answers Ctrl-C.
         conf.insert_json5("connect/timeout_ms", str(CLIENT_ATTEMPT_MS))
     return conf
+
+
+ZENOH_DEFAULTS = zenoh.Config()
 
 
 def config_mode(conf: zenoh.Config) -> str:
