@@ -47,9 +47,12 @@ _LOGIN_FAILED = re.compile(r"UsrPwd extension - Recv OpenSyn\. (?P<reason>Invali
 _IDENTITY = re.compile(r"(CertCommonName|Username)\(([^)]*)\)")
 # Zenoh's words for the message kinds -> the names deploy/acl.json5 uses for them.
 ACTIONS = {"Put": "put", "Delete": "delete", "Query": "query", "Reply": "reply",
-           "Declare/Undeclare Subscriber": "declare_subscriber", "Declare/Undeclare Queryable": "declare_queryable",
-           "Declare/Undeclare Liveliness Token": "liveliness_token", "Liveliness Query": "liveliness_query",
-           "Declare Liveliness Subscriber": "declare_liveliness_subscriber"}
+           "Declare/Undeclare Subscriber": "declare_subscriber", "Declare Subscriber": "declare_subscriber",
+           "Declare/Undeclare Queryable": "declare_queryable", "Declare Queryable": "declare_queryable",
+           "Declare/Undeclare Liveliness Token": "liveliness_token", "Liveliness Token": "liveliness_token",
+           "Undeclare Liveliness Token": "liveliness_token", "Liveliness Query": "liveliness_query",
+           "Declare Liveliness Subscriber": "declare_liveliness_subscriber",
+           "Undeclare Liveliness Subscriber": "declare_liveliness_subscriber"}
 USRPWD_EXTENSION_ID = 2  # the user/password extension inside the handshake's auth extension
 LEVELS = {"WARN": logging.WARNING, "ERROR": logging.ERROR, "INFO": logging.INFO, "DEBUG": logging.DEBUG,
           "TRACE": logging.DEBUG}
@@ -115,7 +118,7 @@ class AccessAudit:
         self._address: dict[str, str] = {}      # zid -> remote endpoint, from the accepted link
         self._unmatched: set[str] = set()       # zids matched by no subject, waiting for their address
         self._caching: dict[str, str] = {}      # thread -> key whose permissions are being computed
-        self._login: dict[str, tuple[str, str | None]] = {}  # thread -> (address, user) of its last OpenSyn
+        self._logins: dict[str, tuple[str, str | None]] = {}  # address -> (thread, user) of a login under way
         self.denials = 0
         self.failed_logins = 0
 
@@ -163,20 +166,30 @@ class AccessAudit:
         if accepted := _ACCEPTED.match(message):
             zid, address = accepted["zid"], accepted["address"]
             self._address[zid] = address
+            self._logins.pop(address, None)
             if zid in self._unmatched:
                 self._unmatched.discard(zid)
                 self._log.warning("zid %s at %s matches no subject of the access control: everything it "
                                   "sends is denied, one by one unlogged", zid, address)
         elif open_syn := _OPEN_SYN.match(message):
-            self._login[thread] = (open_syn["address"], login_user(open_syn["auth"]))
+            self._logins[open_syn["address"]] = (thread, login_user(open_syn["auth"]))
         elif failed := _LOGIN_FAILED.search(message):
-            address, user = self._login.pop(thread, ("unknown address", None))
+            address, user = self._failed_login(thread)
             self.failed_logins += 1
             reason = failed["reason"].lower()
             _, count, due = self._throttle.hit(("login", user, address.rsplit(":", 1)[0], reason))
             if due:
                 self._log.warning("failed login: user %r from %s: %s (%d so far)", user or "?", address, reason,
                                   count)
+
+    def _failed_login(self, thread: str) -> tuple[str, str | None]:
+        """The login a refusal is about: Zenoh's refusal names neither user nor link, so it is the login under
+        way on the same thread, else the only one under way."""
+        mine = [a for a, (t, _) in self._logins.items() if t == thread]
+        candidates = mine[-1:] or (list(self._logins) if len(self._logins) == 1 else [])
+        if not candidates:
+            return "unknown address", None
+        return candidates[0], self._logins.pop(candidates[0])[1]
 
 
 class ZenohLogPipe:

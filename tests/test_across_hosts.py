@@ -5,8 +5,9 @@ per role and the default-deny access control of deploy/acl.json5, signed motion.
 
 Zenoh moves payloads of 3 KiB and more through shared memory by default, which namespaces on one machine
 share: the configs made by deploy/make-certs.sh turn it off, so every byte crosses the links. The camera
-sends JPEG + 16-bit PNG depth, as between machines (2 MB raw frames with congestion control DROP were
-mostly dropped over TLS here). Skipped where network namespaces cannot be made (not root, no ``ip``).
+sends raw frames (2.15 MB, congestion control DROP) through the router over TLS: the sessions' transmit queue
+(shared.session.CELL_TX) holds enough of a frame for it to arrive. The router's log must hold no denial: every
+role's rights are exactly what its job needs. Skipped where network namespaces cannot be made (not root, no ``ip``).
 """
 
 from __future__ import annotations
@@ -107,7 +108,7 @@ def test_a_secured_pick_across_hosts(hosts, tmp_path) -> None:
         cell.start("robot", "arm", "arm", *via("arm", "robot"), "--realtime", "0",
                    "--command-key", str(keys / "operator.pub"), "--grasp-key", str(keys / "reasoner.pub"))
         cell.start("robot", "camera", "camera", *via("camera", "robot"), "--source", "mujoco", "--world", "cell",
-                   "--camera", "overhead", "--rate", "5", "--rgb-encoding", "jpeg", "--depth-encoding", "png_depth_u16_mm")
+                   "--camera", "overhead", "--rate", "5")
         cell.start("gpu", "reasoner", "reasoner", *via("reasoner", "gpu"), "--oracle", "geometric",
                    "--signing-key", str(keys / "reasoner.key"))
         def command(*args: str) -> subprocess.CompletedProcess:
@@ -127,5 +128,7 @@ def test_a_secured_pick_across_hosts(hosts, tmp_path) -> None:
                        "get", "-s", "oracle/grasp/**", "--decoder", "msgpack", timeout=60)
         assert got.returncode == 0, got.stderr
         assert '"schema": "oracle.Grasp"' in got.stdout and "overhead" in got.stdout, got.stdout[-2000:]
+        router_log = (tmp_path / "router.log").read_text()
+        assert "denied" not in router_log, router_log
     finally:
         cell.stop()

@@ -72,6 +72,8 @@ def test_a_failed_login_names_user_and_address_and_is_rate_limited() -> None:
     audit, records = audit_of(open_syn, failed, open_syn, failed)
     assert audit.failed_logins == 2
     assert records == ["failed login: user 'camera' from tls/127.0.0.1:54624: invalid password (1 so far)"]
+    moved = failed.replace("acc-1 ThreadId(06)", "acc-0 ThreadId(05)")  # the handshake's task moved thread
+    assert audit_of(open_syn, moved)[1] == records
 
 
 def test_identities_and_an_unmatched_client() -> None:
