@@ -8,6 +8,7 @@ denied action and failed login (shared.router_audit).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import sys
@@ -33,19 +34,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="another router to connect to (repeatable)")
     p.add_argument("--config", dest="zenoh_config", metavar="FILE.json5", help="Zenoh config file (JSON5), e.g. deploy/router.json5")
     p.add_argument("--prefix", default=DEFAULT_PREFIX, help="key prefix of the cell (for the router's liveliness token)")
+    p.add_argument("--no-access-log", dest="access_log", action="store_false",
+                   help="do not log denied actions and failed logins (with access control on, Zenoh then writes "
+                        "no line per decision: more messages per second through the router, see deploy/README.md)")
     p.add_argument("-v", "--verbose", action="count", default=0)
     return p
+
+
+def access_log(enabled: bool) -> contextlib.AbstractContextManager:
+    """Zenoh's access decisions and refused logins as the router's log lines (shared.router_audit)."""
+    if not enabled:
+        return contextlib.nullcontext()
+    return ZenohLogPipe(AccessAudit(logging.getLogger("oracle.router.access"), verbatim="RUST_LOG" in os.environ))
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
     listen = tuple(args.listen) or (() if args.zenoh_config else (DEFAULT_LISTEN,))
-    audit = AccessAudit(logging.getLogger("oracle.router.access"), verbatim="RUST_LOG" in os.environ)
     try:
         settings = ZenohSettings(mode="router", listen=listen, connect=tuple(args.connect),
                                  config_file=args.zenoh_config, prefix=args.prefix)
-        with ZenohLogPipe(audit), AgentRuntime(role="router", settings=settings) as rt:
+        with access_log(args.access_log), AgentRuntime(role="router", settings=settings) as rt:
             rt.log.info("router listening on %s", ", ".join(listen) or "(from config)")
             print(f"router ready: {' '.join(listen)}", flush=True)
             rt.wait()

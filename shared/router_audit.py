@@ -15,6 +15,7 @@ message denied without a trace line (Zenoh logs once that it matched none: that 
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import os
 import re
@@ -53,7 +54,10 @@ ACTIONS = {"Put": "put", "Delete": "delete", "Query": "query", "Reply": "reply",
            "Undeclare Liveliness Token": "liveliness_token", "Liveliness Query": "liveliness_query",
            "Declare Liveliness Subscriber": "declare_liveliness_subscriber",
            "Undeclare Liveliness Subscriber": "declare_liveliness_subscriber"}
+# What a line must contain to matter (a substring test is cheap; the router writes one line per decision).
+_WORTH_READING = ("unauthorized", "caching permissions", "did not match", ACCEPT_TARGET, "WARN", "ERROR")
 USRPWD_EXTENSION_ID = 2  # the user/password extension inside the handshake's auth extension
+PIPE_BYTES = 1 << 20
 LEVELS = {"WARN": logging.WARNING, "ERROR": logging.ERROR, "INFO": logging.INFO, "DEBUG": logging.DEBUG,
           "TRACE": logging.DEBUG}
 
@@ -111,18 +115,21 @@ class AccessAudit:
         """``verbatim``: pass every other line of Zenoh's on (a filter of the user's own, RUST_LOG), not
         only its warnings and errors."""
         self._log = log
+        self._verbatim = verbatim
         self._floor = logging.DEBUG if verbatim else logging.WARNING
         self._passthrough = passthrough or logging.getLogger("zenoh")
         self._throttle = Throttle(interval_s=interval_s)
         self._who: dict[str, str] = {}          # zid -> identity, from the decisions Zenoh names it in
         self._address: dict[str, str] = {}      # zid -> remote endpoint, from the accepted link
         self._unmatched: set[str] = set()       # zids matched by no subject, waiting for their address
-        self._caching: dict[str, str] = {}      # thread -> key whose permissions are being computed
+        self._caching: dict[str, tuple[str, set]] = {}  # thread -> (key, actions) of permissions being computed
         self._logins: dict[str, tuple[str, str | None]] = {}  # address -> (thread, user) of a login under way
         self.denials = 0
         self.failed_logins = 0
 
     def feed(self, raw: str) -> None:
+        if not self._verbatim and not any(word in raw for word in _WORTH_READING):
+            return  # an allowed decision: most of what the router writes, skipped without parsing
         m = _LINE.match(_ANSI.sub("", raw).rstrip("\n"))
         if m is None:
             return self._passthrough.info("%s", _ANSI.sub("", raw).rstrip())
@@ -136,23 +143,27 @@ class AccessAudit:
 
     def _on_acl(self, thread: str, message: str) -> None:
         if caching := _CACHING.match(message):
-            self._caching[thread] = caching["key"]
+            self._caching[thread] = (caching["key"], set())
             return
-        decision = _DECISION.match(message)
-        if decision is not None:
-            self._who[decision["zid"]] = identity(decision["subject"])
-            if self._caching.get(thread) == decision["key"]:
-                return  # Zenoh computing, once, what a newly declared key may do: no action taken
+        uncached = _DECISION.match(message)
+        decision = uncached or _CACHED.match(message)
+        if decision is None:
+            if unmatched := _UNMATCHED.match(message):
+                self._unmatched.add(unmatched["zid"])
+            return
+        if decision["verdict"] != "unauthorized":
+            return
+        zid, what = decision["zid"], (decision["action"], decision["flow"])
+        block = self._caching.get(thread)
+        if uncached:
+            self._who[zid] = identity(uncached["subject"])
+            if block is not None and block[0] == decision["key"] and what not in block[1]:
+                block[1].add(what)
+                return  # Zenoh computing, once per action, what a newly declared key may do: no action taken
         self._caching.pop(thread, None)
-        decision = decision or _CACHED.match(message)
-        if decision is not None and decision["verdict"] == "unauthorized":
-            zid = decision["zid"]
-            self._deny(Denial(who=self._who.get(zid, f"zid {zid}"),
-                              address=self._address.get(zid, "unknown address"),
-                              action=ACTIONS.get(decision["action"], decision["action"]), flow=decision["flow"],
-                              key=decision["key"]))
-        elif unmatched := _UNMATCHED.match(message):
-            self._unmatched.add(unmatched["zid"])
+        self._deny(Denial(who=self._who.get(zid, f"zid {zid}"), address=self._address.get(zid, "unknown address"),
+                          action=ACTIONS.get(decision["action"], decision["action"]), flow=decision["flow"],
+                          key=decision["key"]))
 
     def _deny(self, d: Denial) -> None:
         self.denials += 1
@@ -209,6 +220,10 @@ class ZenohLogPipe:
         sys.stdout.flush()
         self._saved_fd = os.dup(1)
         read_fd, write_fd = os.pipe()
+        try:  # room for a burst of Zenoh's lines while the reader waits for the GIL (Linux; 64 KiB otherwise)
+            fcntl.fcntl(write_fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+        except (AttributeError, OSError):
+            pass
         os.dup2(write_fd, 1)
         os.close(write_fd)
         sys.stdout = open(os.dup(self._saved_fd), "w", buffering=1, encoding="utf-8")

@@ -10,6 +10,7 @@ import pytest
 from shared.clients.launcher import free_port
 from shared.session import ZenohSettings, open_session
 from tests.helpers.inbox import Inbox
+from tests.helpers.processes import stop_process
 from tests.helpers.secured import KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router
 
 
@@ -131,3 +132,24 @@ def test_the_router_logs_a_denied_put_once_with_who_where_and_what(secured) -> N
         inbox.close()
     assert len(log.matching(f"denied put on {key}")) == 1  # 50 denials, one line (then one per 10 s)
     assert not log.matching(f"denied .* on {key} from CN=operator")
+
+
+def test_no_access_log_logs_no_denial(pki) -> None:
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    router = start_secured_router(pki, endpoint, "--no-access-log")
+    try:
+        def session(role: str):
+            return open_session(ZenohSettings(connect=(endpoint,), config_file=str(pki / f"{role}.json5")))
+
+        key = KEYS.arm_command("quiet")
+        with session("camera") as camera, session("operator") as operator, session("arm") as arm:
+            inbox = Inbox(arm, key)
+            try:
+                seen = only_allowed_arrive(inbox, lambda p: operator.put(key, p), lambda p: camera.put(key, p))
+            finally:
+                inbox.close()
+        assert b"forged" not in seen
+    finally:
+        stop_process(router, timeout_s=10)
+    router.log.wait_for("stopping")  # the whole log read
+    assert router.log.matching("router listening") and not router.log.matching("denied")

@@ -49,6 +49,8 @@ def test_a_declared_key_is_cached_without_logging_and_each_use_counts() -> None:
     audit, records = audit_of(ACCEPTED, *block, *uses)
     assert audit.denials == 3
     assert records == [f"denied put on {key} from CN=camera at tls/127.0.0.1:57560 (1 so far)"]
+    # a put on the undeclared key right after the block: the block names each action once, so this is one
+    assert audit_of(ACCEPTED, *block, block[2])[0].denials == 1
 
 
 def test_an_uncached_denial_and_an_egress_one() -> None:

@@ -52,10 +52,11 @@ class LogLines:
             return found[0]
 
 
-def start_secured_router(pki: Path, endpoint: str, *, config: str = "router.json5") -> subprocess.Popen:
-    """The router of ``pki/config`` on ``endpoint``; its log is ``router.log`` (a :class:`LogLines`)."""
+def start_secured_router(pki: Path, endpoint: str, *flags: str, config: str = "router.json5") -> subprocess.Popen:
+    """The router of ``pki/config`` on ``endpoint`` (more ``flags`` of ``oracle-grasp router``); its log is
+    ``router.log`` (a :class:`LogLines`)."""
     router = subprocess.Popen([sys.executable, "-m", "shared.cli", "router", "--config", str(pki / config),
-                               "--listen", endpoint], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               "--listen", endpoint, *flags], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = router.stdout.readline()
     if not line.startswith("router ready"):
         router.kill()
