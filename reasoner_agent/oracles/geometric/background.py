@@ -58,6 +58,9 @@ def separate_from_background(rgb: np.ndarray, *, border_frac: float) -> np.ndarr
     labels[border_strip((sh, sw), OPEN_RING_FRAC)] = cv2.GC_PR_BGD
     labels[border_strip((sh, sw), border_frac)] = cv2.GC_BGD
     background, foreground = np.zeros((1, 65)), np.zeros((1, 65))
+    # GrabCut seeds its colour mixtures by k-means from OpenCV's per-thread random generator, which every
+    # earlier call has moved on: without a fixed seed one image cuts differently from call to call.
+    cv2.setRNGSeed(0)
     try:
         cv2.grabCut(np.ascontiguousarray(small), labels, None, background, foreground, CUT_ITERATIONS,
                     cv2.GC_INIT_WITH_MASK)
