@@ -16,7 +16,13 @@ does not. So, with the object mask at work resolution:
 - found by colour: an object when its mean colour lies at least
   ``MIN_CONTRAST`` times the surrounding ring's own colour spread from the
   ring's mean colour. On the cell's library the least contrast is 1.8 (a
-  pale bottle, RGB only); on photos of a cat or a man it is 0.7.
+  pale bottle, RGB only); on photos of a cat or a man it is 0.7;
+- and, found by colour, when it holds at least ``MIN_SHARE`` of all that
+  stands out from the background: an object on a surface is most of it
+  (the library's renders at least 0.88, photos of things on a table or a
+  desk 0.52 and over, five things on a desk among them), while in a
+  photo of a building the most central of many details (windows,
+  ornaments, birds against the sky) holds 4 %.
 
 Kept apart from the segmentation so that a better segmentation (textured
 tables in real photographs) and this check can change independently.
@@ -31,6 +37,7 @@ from reasoner_agent.oracles.geometric.shape import ObjectShape
 
 MIN_CONTRAST = 1.2  # object-to-ring colour distance over the ring's colour spread
 RING_REL = 0.5  # ring width, of the square root of the object's area
+MIN_SHARE = 0.2  # of all the colour model finds standing out, for its principal piece to be an object
 
 
 def contrast(rgb_work: np.ndarray, mask: np.ndarray) -> float:
@@ -60,4 +67,8 @@ def no_object_reason(rgb_work: np.ndarray, shape: ObjectShape) -> str:
         return (f"what stands out ({shape.image_frac:.0%} of the picture) differs from its surroundings no more than "
                 f"they vary in themselves (contrast {c:.1f}, an object has at least {MIN_CONTRAST}): a textured "
                 "scene such as fur, a face or a crowd, not an object on a surface")
+    if shape.share < MIN_SHARE:
+        return (f"what stands out is scattered over the picture (the most central piece holds {shape.share:.0%} of it, "
+                f"an object at least {MIN_SHARE:.0%}): a scene of many details such as a building, "
+                "not an object on a surface")
     return ""

@@ -81,6 +81,7 @@ class Foreground:
     source: str  # "depth", "texture", "colour" or "none"
     height_m: float = 0.0  # depth source: the object's top above the table plane
     height: np.ndarray | None = None  # depth source: (h, w) metres above the plane, 0 off the object
+    share: float = 1.0  # colour source: the object's share of all that stands out from the background
 
 
 def work_scale(shape: tuple[int, ...], work_side_px: int) -> float:
@@ -116,11 +117,15 @@ def find_object(rgb: np.ndarray, depth: np.ndarray | None, config: SegmentationC
                 return Foreground(mask=component, source="depth", height_m=float(height.max()), height=height)
     cut = separate_from_background(rgb, border_frac=config.border_frac) \
         if textured_border(rgb, border_frac=config.border_frac) else None
-    textured = cut is not None
-    component = principal_component(cut if textured else _colour_foreground(rgb, config), min_area=min_area)
+    if cut is not None:
+        component = principal_component(cut, min_area=min_area)
+        return Foreground(mask=component, source="texture" if component is not None else "none")
+    standing_out = _colour_foreground(rgb, config)
+    component = principal_component(standing_out, min_area=min_area)
     if component is None:
         return Foreground(mask=None, source="none")
-    return Foreground(mask=component, source="texture" if textured else "colour")
+    share = float((component & standing_out).sum() / max(int(standing_out.sum()), 1))
+    return Foreground(mask=component, source="colour", share=share)
 
 
 def _depth_foreground(depth: np.ndarray, config: SegmentationConfig) -> tuple[np.ndarray, np.ndarray] | None:

@@ -75,6 +75,7 @@ class ObjectShape:
     box_fill: float = 0.0  # area / its minimum-area rectangle
     round_fill: float = 0.0  # area / its minimum enclosing circle
     image_frac: float = 0.0
+    share: float = 1.0  # colour source: of all that stands out from the background, the object's share
     colour_rgb: tuple[int, int, int] = (0, 0, 0)
     height_m: float = 0.0  # top above the table (depth only)
     part: PartAxis | None = None  # the grasp region's axis, work pixels
@@ -111,7 +112,7 @@ def analyse(rgb: np.ndarray, depth: np.ndarray | None, config: SegmentationConfi
     return ObjectShape(scale=scale, heat=heat.astype(np.float32), source=found.source, mask=mask,
                        handle=handle, height_m=found.height_m, part=_grasp_axis(heat, mask, handle, to_body),
                        colour_rgb=tuple(int(c) for c in np.median(small[mask], axis=0)),
-                       image_frac=float(mask.mean()), **_outline(mask))
+                       image_frac=float(mask.mean()), share=found.share, **_outline(mask))
 
 
 def _body(mask: np.ndarray, dt: np.ndarray, config: SegmentationConfig) -> np.ndarray | None:
