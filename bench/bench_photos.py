@@ -1,6 +1,6 @@
 """The geometric oracle on real photographs, against our hand annotations.
 
-    .venv/bin/python bench/bench_photos.py [--photos coffee,stuff] [--draw DIR]
+    .venv/bin/python bench/bench_photos.py [--photos coffee,stuff] [--draw DIR] [--scanned SEEDS]
 
 Runs the ``paper`` and ``refined`` methods, RGB only, on each photograph of
 ``tests/data/photos.json`` (scikit-image's and the ``opencv-doc`` package's
@@ -9,21 +9,32 @@ prints, side by side: the error from the grasp to the nearest annotated
 grasp point in pixels and over the image diagonal (NRMSE), the axis error
 where that part has an axis, and the "no object" verdict against the
 annotation. ``--draw DIR`` writes each photo with its annotations and both
-grasps (paper blue, refined red) for checking by eye.
+grasps (paper blue, refined red) for checking by eye. ``--scanned N`` adds
+the same on renders of the scanned library (``pip install -e '.[objects]'``)
+on the textured table (wood or cloth, lighting from the seed), seeds 0..N−1,
+RGB only: the error to the nearest projected annotation.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import statistics
 import sys
 from pathlib import Path
 
 import cv2
+import mujoco
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from arm_agent.objects import scanned  # noqa: E402
+from arm_agent.scene import WorldConfig  # noqa: E402
+from arm_agent.truth import camera_frame  # noqa: E402
+from arm_agent.world import World  # noqa: E402
 from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
 from reasoner_agent.oracles.geometric.oracle import GeometricOracle  # noqa: E402
+from shared.annotations import project_annotations  # noqa: E402
 from shared.messages import GraspOptions  # noqa: E402
 from tests.helpers.photos import draw, load, missing, photos, score  # noqa: E402
 
@@ -43,10 +54,44 @@ def cell(photo, result) -> str:
     return f"{s.error_px:.0f} px, {s.nrmse:.3f} ({s.label}{axis}) {mark}"
 
 
+def render_scanned(name: str, seed: int):
+    """(rgb, annotations in the image) of ``name`` on the textured table, seen by the overhead camera."""
+    world = World(WorldConfig(room="textured"), seed=seed, object_name=name)
+    frame = camera_frame(world.model, world.data, "overhead", stamp_ns=world.time_ns)
+    with mujoco.Renderer(world.model, frame.height, frame.width) as renderer:
+        renderer.update_scene(world.data, "overhead")
+        rgb = renderer.render().copy()
+    return rgb, project_annotations(world.to_sim_model("bench"), world.qpos, frame).annotations
+
+
+def scanned_table(seeds: int) -> None:
+    """Per scanned object: the median error over ``seeds`` scenes (px, over the diagonal), paper and refined."""
+    print(f"\n| scanned object (textured table, {seeds} seeds) | " + " | ".join(METHODS) + " |")
+    print("|---|" + "---|" * len(METHODS))
+    for name in scanned.names():
+        errors: dict[str, list[float]] = {m: [] for m in METHODS}
+        misses = {m: 0 for m in METHODS}
+        for seed in range(seeds):
+            rgb, annotations = render_scanned(name, seed)
+            for m in METHODS:
+                r = predict_grasp(rgb, oracle=GeometricOracle(), options=GraspOptions(method=m))
+                if not r.ok or not annotations:
+                    misses[m] += 1
+                    continue
+                errors[m].append(min(math.hypot(a.u - r.pixel[0], a.v - r.pixel[1]) for a in annotations))
+        diagonal = math.hypot(*rgb.shape[:2])
+        cells = [f"{statistics.median(e):.0f} px, {statistics.median(e) / diagonal:.3f}" if e else "–"
+                 for e in errors.values()]
+        cells = [c + (f" ({misses[m]} no grasp)" if misses[m] else "") for c, m in zip(cells, METHODS)]
+        print(f"| `{name}` | " + " | ".join(cells) + " |", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--photos", default="", help="comma-separated names (default: all annotated photos)")
     p.add_argument("--draw", type=Path, default=None, metavar="DIR", help="write the annotated photos here")
+    p.add_argument("--scanned", type=int, default=0, metavar="SEEDS",
+                   help="also the scanned library's renders on the textured table, this many seeds each")
     args = p.parse_args(argv)
     chosen = {n.strip() for n in args.photos.split(",") if n.strip()}
     todo = [ph for ph in photos() if not chosen or ph.name in chosen]
@@ -56,8 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     todo = [ph for ph in todo if not missing(ph)]
     if args.draw:
         args.draw.mkdir(parents=True, exist_ok=True)
-    print("| photo | source | " + " | ".join(METHODS) + " |")
-    print("|---|---|" + "---|" * len(METHODS))
+    if todo:
+        print("| photo | source | " + " | ".join(METHODS) + " |")
+        print("|---|---|" + "---|" * len(METHODS))
     for ph in todo:
         rgb = load(ph)
         results = {m: predict_grasp(rgb, oracle=GeometricOracle(), options=GraspOptions(method=m)) for m in METHODS}
@@ -69,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
                 if r.ok:
                     cv2.circle(picture, (round(r.pixel[0]), round(r.pixel[1])), 6, COLOURS[m], 2, cv2.LINE_AA)
             cv2.imwrite(str(args.draw / f"{ph.name.replace(' ', '_')}.png"), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
+    if args.scanned:
+        scanned_table(args.scanned)
     return 0
 
 
