@@ -10,7 +10,6 @@ import pytest
 from shared.clients.launcher import free_port
 from shared.session import ZenohSettings, open_session
 from tests.helpers.inbox import Inbox
-from tests.helpers.processes import stop_process
 from tests.helpers.secured import KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router
 
 
@@ -150,6 +149,7 @@ def test_no_access_log_logs_no_denial(pki) -> None:
                 inbox.close()
         assert b"forged" not in seen
     finally:
-        stop_process(router, timeout_s=10)
+        router.terminate()  # not stop_process: its reading of stderr would race router.log's
+        router.wait(10)
     router.log.wait_for("stopping")  # the whole log read
     assert router.log.matching("router listening") and not router.log.matching("denied")
