@@ -1,12 +1,13 @@
 """Raw frames over TLS with congestion control DROP: Zenoh's default transmit queue next to the cell's.
 
-    .venv/bin/python bench/bench_frames_tls.py [--frames 100] [--rate 10] [--load 2] [--rounds 2]
+    .venv/bin/python bench/bench_frames_tls.py [--frames 100] [--rate 10] [--load 2] [--rounds 2] [--frozen]
 
 A camera session puts --frames payloads of a raw 640x480 frame's size (rgb8 + f32 depth, 2.15 MB) at
 --rate Hz, with DROP and express like the camera agent, through a router over mutual TLS with the
 PKI and access control of deploy/make-certs.sh, to a recorder session; a 100 Hz stream of small
 DROP samples shares the camera's link, as sim states do. --load processes spin on the CPU meanwhile
-(the renderer and the reasoner of a cell on the same cores; 0 for an idle machine). Each round runs
+(the renderer and the reasoner of a cell on the same cores; 0 for an idle machine). With --frozen a second
+recorder, stopped with SIGSTOP, subscribes too: DROP must keep it from stalling the camera. Each round runs
 both configurations, one after the other:
 
 - zenoh: the generated configs as Zenoh reads them (2 batches queued per priority, fragments dropped
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -92,10 +94,13 @@ def states(session: zenoh.Session, stop: threading.Event) -> None:
     pub.undeclare()
 
 
-def measure(variant: str, pki: Path, *, frames: int, rate_hz: float) -> dict[str, float]:
+def measure(variant: str, pki: Path, *, frames: int, rate_hz: float, frozen: bool) -> dict[str, float]:
     endpoint = f"tls/127.0.0.1:{free_port()}"
     router = spawn("router", variant, pki, endpoint)
     reader = spawn("recorder", variant, pki, endpoint)
+    stopped = spawn("recorder", variant, pki, endpoint) if frozen else None
+    if stopped is not None:
+        os.kill(stopped.pid, signal.SIGSTOP)
     payload = os.urandom(FRAME_BYTES)
     stop = threading.Event()
     with zenoh.open(config(variant, pki / "camera.json5", connect=endpoint)) as session:
@@ -112,6 +117,9 @@ def measure(variant: str, pki: Path, *, frames: int, rate_hz: float) -> dict[str
         stop.set()
         time.sleep(1.0)  # the last frames in flight land
         pub.undeclare()
+    if stopped is not None:
+        stopped.kill()
+        stopped.wait()
     delivered, at_router = count_of(reader), count_of(router)
     return {"router": at_router / frames, "delivered": delivered / frames, "rate": delivered / elapsed,
             "put_mean_ms": 1e3 * sum(put_s) / frames, "put_max_ms": 1e3 * max(put_s)}
@@ -127,6 +135,7 @@ def main() -> None:
     p.add_argument("--rate", type=float, default=10.0, help="frames per second (the camera's default: 10)")
     p.add_argument("--load", type=int, default=2, help="CPU spinners during the runs (default 2: both cores)")
     p.add_argument("--rounds", type=int, default=2)
+    p.add_argument("--frozen", action="store_true", help="a second reader, stopped (SIGSTOP), subscribes too")
     p.add_argument("--serve", nargs=4, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.serve:
@@ -137,14 +146,14 @@ def main() -> None:
         subprocess.run(["bash", str(REPO / "deploy" / "make-certs.sh"), str(pki), "localhost", "127.0.0.1"],
                        check=True, capture_output=True)
         print(f"{args.frames} frames of {FRAME_BYTES / 1e6:.2f} MB at {args.rate:g} Hz, DROP, loopback mTLS + ACL, "
-              f"{args.load} CPU spinners", flush=True)
+              f"{args.load} CPU spinners{', a frozen reader' if args.frozen else ''}", flush=True)
         print(f"{'round':>5} {'config':>6} {'at router':>9} {'delivered':>9} {'frames/s':>8} {'put mean':>9} {'put max':>8}")
         totals = {v: [] for v in VARIANTS}
         for rnd in range(1, args.rounds + 1):
             for variant in VARIANTS:
                 load = spinners(args.load)
                 try:
-                    r = measure(variant, pki, frames=args.frames, rate_hz=args.rate)
+                    r = measure(variant, pki, frames=args.frames, rate_hz=args.rate, frozen=args.frozen)
                 finally:
                     for proc in load:
                         proc.kill()

@@ -38,10 +38,11 @@ MODES = ("peer", "client", "router")
 CLIENT_ATTEMPT_MS = 1000
 CELL_RETRY = {"period_init_ms": 100, "period_max_ms": 250, "period_increase_factor": 2}
 # A raw frame (~2.1 MB) crosses a link as ~43 batches (48 KiB on TLS). With Zenoh's defaults (2 batches
-# queued per priority; a message dropped once its fragments waited 50 ms in all), 12-24 % of raw frames
-# with congestion control DROP were lost on loopback TLS with the CPU busy, at the camera and again at the
-# router; 16 batches (Zenoh's most) and 100 ms (a frame period at 10 Hz) lost 0-2 % (bench/bench_frames_tls.py).
-# A reader that stops is still no stall: once a queue is full, DROP samples go at once until it drains.
+# queued per priority; a message dropped once its fragments waited 50 ms in all), raw frames with
+# congestion control DROP were lost on loopback TLS with both cores busy, at the camera and again at the
+# router: 22 % at 10 Hz, 51 % at 30 Hz; with 16 batches (Zenoh's most) and 100 ms (a frame period at the
+# camera's default 10 Hz): 0 % and 7 % (bench/bench_frames_tls.py). A reader that stops is still no stall:
+# once its queue is full, DROP samples for it go at once until it drains (camera put at most ~0.1 s).
 CELL_TX = {
     "transport/link/tx/queue/size/data": 16,
     "transport/link/tx/queue/congestion_control/drop/max_wait_before_drop_fragments": 100_000,  # µs

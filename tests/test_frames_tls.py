@@ -1,5 +1,5 @@
 """Raw frames (2.15 MB, congestion control DROP, as the camera puts them) arrive over mutual TLS through the
-cell's router with the CPU busy: Zenoh's default transmit queue lost 12-31 % of them here
+cell's router with the CPU busy: Zenoh's default transmit queue lost 22 % of them at 10 Hz here
 (bench/bench_frames_tls.py); the sessions the cell builds (shared.session.CELL_TX) must deliver >= 90 %."""
 
 from __future__ import annotations
