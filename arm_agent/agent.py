@@ -14,7 +14,8 @@ when it is done.
 Keys (see ``shared.keys``): in ``arm/{arm}/command``, ``grasp/{camera}``, ``pool/claim/*`` and the
 tokens ``pool/member/*`` (to ask again when the serving reasoner goes);
 out ``arm/{arm}/state|trajectory|result``, ``request/{camera}``,
-``sim/{world}/state``; queryable ``sim/{world}/model``.
+``sim/{world}/state``; queryables ``sim/{world}/model`` and ``arm/{arm}/result?request_id=ID`` (a recent result
+again, for a requester that was cut off when it went out).
 """
 
 from __future__ import annotations
@@ -171,6 +172,7 @@ class ArmAgent:
             rt.subscribe(self.keys.grasp("*"), Grasp, self._on_grasp)
         self.cycle.watch = RequestWatch(rt)
         rt.declare(rt.session.declare_queryable(self.keys.sim_model(cfg.world), self._on_model_query, complete=False))
+        rt.declare(rt.session.declare_queryable(self.keys.arm_result(cfg.arm), self._on_result_query, complete=False))
         self.outbox.model()
         self._thread = threading.Thread(target=self._loop, name="arm-sim", daemon=True)
         self._thread.start()
@@ -231,6 +233,12 @@ class ArmAgent:
     def _on_model_query(self, query: zenoh.Query) -> None:
         payload, encoding = self.outbox.model_reply
         query.reply(self.keys.sim_model(self.config.world), payload, encoding=encoding)
+
+    def _on_result_query(self, query: zenoh.Query) -> None:
+        """``arm/{arm}/result?request_id=ID``: that recent result again (no reply when unknown)."""
+        known = self.outbox.recent_results.peek(query.parameters.get("request_id") or "")
+        if known is not None:
+            query.reply(self.keys.arm_result(self.config.arm), known[0], encoding=known[1])
 
     # ---------------------------------------------------------------- sim thread
 

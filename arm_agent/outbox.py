@@ -6,7 +6,8 @@ a late tick or a short stall under load does not lower the rate; ArmState
 at ``arm_rate_hz`` while the arm moves, ``idle_arm_rate_hz`` otherwise),
 trajectories, pick results and grasp requests. It keeps the current scene's
 SimModel encoded once, for the model queryable and for the put that lets a
-recording hold every scene.
+recording hold every scene, and its recent results, for the result queryable
+(a requester cut off from the bus when its result went out asks for it).
 """
 
 from __future__ import annotations
@@ -18,10 +19,12 @@ from arm_agent.planner import Plan
 from arm_agent.workcell import Workcell
 from shared import codec
 from shared.keys import Keys
+from shared.memo import Memo
 from shared.messages import ArmMode, GraspRequest, Header, PickResult, PickStatus
 from shared.pacing import RatePacer
 
 _MOVING = (ArmMode.MOVING, ArmMode.PICKING)
+RECENT_RESULTS = 64  # results kept for the result queryable
 
 
 class Bus(Protocol):
@@ -46,6 +49,7 @@ class ArmOutbox:
         self._seq = {"sim": 0, "arm": 0, "trajectory": 0, "result": 0}
         self.last_command_id = ""  # the request id of the last command finished, named in every ArmState
         self.model_reply = self._encode_model()
+        self.recent_results: Memo[tuple[bytes, str]] = Memo(RECENT_RESULTS)  # request id -> (payload, encoding)
 
     def state(self, mode: ArmMode, *, force: bool = False) -> None:
         """Put SimState and ArmState when their schedules are due (both at once when ``force``)."""
@@ -74,6 +78,7 @@ class ArmOutbox:
             object_name=self.workcell.object_name, lift_height_m=float(lift_height_m),
             p_world=tuple(float(v) for v in p_world), timings_s=dict(timings_s or {}),
         )
+        self.recent_results.put(request_id, (codec.encode(result), codec.zenoh_encoding(result)))
         self.bus.put(self.keys.arm_result(self.arm), result)
         return result
 

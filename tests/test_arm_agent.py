@@ -409,3 +409,18 @@ def test_an_arm_that_trusts_keys_moves_only_on_their_signatures(client_settings,
         assert result_for(results, "signed").status == "succeeded"
         assert agent.refused.total() >= 4
 
+
+def test_the_arm_answers_a_recent_result_again_for_a_requester_cut_off_when_it_went_out(
+        client_settings, client_session):
+    from shared.clients.client import WorkcellClient
+    from shared.session import AgentRuntime
+    from tests.helpers.arm_bus import CAMERA, agent_bus, command, result_for
+
+    with agent_bus(client_settings, client_session, grasp_timeout_s=0.5) as (_, reasoner, results, _s, _t):
+        command(client_session, "pick", request_id="lost-1", camera=CAMERA)
+        put_first = result_for(results, "lost-1")  # a timeout: nobody answers here
+        with AgentRuntime(role="operator", settings=client_settings, handle_signals=False) as rt:
+            client = WorkcellClient(rt, camera=CAMERA)  # came after the result went out
+            assert client.fetch_result("lost-1") and not client.fetch_result("never-made", timeout_s=1.0)
+            again = client.results.wait(lambda r: r.request_id == "lost-1", 5, "the result again")
+    assert again == put_first and again.status == "timeout"

@@ -154,6 +154,26 @@ def test_a_link_down_15_s_mid_request_heals(clean_links, host) -> None:
           f"pick {result['timings_s']['total']:.2f} s in all")
 
 
+@pytest.mark.slow
+def test_an_operator_cut_off_while_the_pick_ends_gets_its_result_when_back(clean_links) -> None:
+    """The result goes out while the operator's link is down past the lease: lost on the wire; the command asks
+    the arm for it again once the arm's token is back."""
+    cell = clean_links
+
+    def pull_the_cable() -> None:
+        cell.links.down("op", DOWN_S)
+        cell.hosts.wait_line("arm", "succeeded: lifted", since=since, timeout_s=60)
+        cell.links.wait_up("op", timeout_s=DOWN_S + 10)
+
+    since = len(cell.hosts.log("arm"))
+    result, asked, up = cell.pick_during(pull_the_cable)
+    printed = time.monotonic()
+    assert result["status"] == "succeeded", result
+    assert printed - up < 10.0
+    print(f"\noperator link down {DOWN_S:g} s while the pick ended: its result printed {printed - up:.2f} s after "
+          "the link returned")
+
+
 def test_the_router_killed_mid_request_comes_back_and_the_pick_succeeds(cell) -> None:
     out = cell.hosts.logs / "router-restart.mcap"
     recorder = cell.hosts.start("op", "recorder", "record", "-o", str(out), *cell.via("op"))

@@ -273,3 +273,4 @@ def test_a_pick_nobody_answers_times_out_saying_what_the_pool_did(client_setting
         token.undeclare()
     assert gone.status == "timeout" and "no reasoner in the pool for the last" in gone.reason, gone.reason
     assert mute.status == "timeout" and "reasoner mute serves attempt 0 and has not answered" in mute.reason, mute.reason
+

@@ -131,6 +131,15 @@ class WorkcellClient:
     def command(self, command: str, **fields: Any) -> ArmCommand:
         return put_command(self.rt, arm=self.arm, command=command, signer=self.signer, **fields)
 
+    def fetch_result(self, request_id: str, *, timeout_s: float = 5.0) -> bool:
+        """Ask the arm for the result of ``request_id`` again (one put while this session was cut off is
+        lost); a reply lands in :attr:`results` like a put. True when the arm answered."""
+        got = self.rt.query(f"{self.rt.keys.arm_result(self.arm)}?request_id={request_id}", PickResult,
+                            timeout_s=timeout_s)
+        if got is not None:
+            self.results.put("", got)
+        return got is not None
+
     def sim_model(self, *, timeout_s: float = 10.0) -> SimModel:
         """The model the world serves now; raises StepTimeout when it does not answer in ``timeout_s``."""
         model = self.models.fetch(self.world, timeout_s=timeout_s)

@@ -49,6 +49,7 @@ exit status: 0 done (every pick succeeded), 1 a pick did not succeed (failed, re
 or home/reset did not finish, 2 bad input, 3 no arm (or router) answered within the timeouts."""
 
 COMMANDS = tuple(kind.value for kind in CommandKind)
+RESULT_RECHECK_S = 1.0  # how soon a result lost while the arm's token was gone is asked for again
 
 
 class NoArm(StepTimeout):
@@ -103,14 +104,18 @@ class ArmPresence:
 
     def __init__(self, rt: AgentRuntime, arm: str, *, grace_s: float) -> None:
         self.arm, self.key, self.grace_s = arm, rt.keys.alive("arm", arm), grace_s
-        self._present = False
+        self._session = rt.session
+        self._present = self._seen = self._back = False
         self._gone_s = 0.0  # monotonic time the token went
         self._cond = threading.Condition()
         rt.declare(rt.session.liveliness().declare_subscriber(self.key, self._on_token, history=True))
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         with self._cond:
-            self._present = sample.kind == zenoh.SampleKind.PUT
+            present = sample.kind == zenoh.SampleKind.PUT
+            self._back |= present and self._seen and not self._present
+            self._present = present
+            self._seen |= present
             self._gone_s = time.monotonic()
             self._cond.notify_all()
 
@@ -121,13 +126,29 @@ class ArmPresence:
                 raise NoArm(f"no arm {self.arm!r} on the bus within {timeout_s:g} s (no liveliness token on "
                             f"{self.key}); start one with: oracle-grasp arm --arm {self.arm}")
 
+    def came_back(self) -> bool:
+        """True once after the token came back (a result put meanwhile may have been lost)."""
+        with self._cond:
+            back, self._back = self._back, False
+            return back
+
     def check(self) -> None:
         """Raise NoArm if the arm left the bus and did not come back within the grace (a watchdog while
-        waiting for its answer)."""
+        waiting for its answer). While this session has lost its router the arm's absence says nothing:
+        the grace starts again once it is back."""
+        connected = self._connected()
         with self._cond:
-            if not self._present and time.monotonic() - self._gone_s > self.grace_s:
+            if self._present:
+                return
+            if not connected:
+                self._gone_s = time.monotonic()
+            elif time.monotonic() - self._gone_s > self.grace_s:
                 raise NoArm(f"arm {self.arm!r} left the bus before answering and was not back within "
                             f"{self.grace_s:g} s (--arm-timeout)")
+
+    def _connected(self) -> bool:
+        info = self._session.info
+        return bool(list(info.routers_zid()) or list(info.peers_zid()))
 
 
 def new_request_id() -> str:
@@ -157,11 +178,12 @@ def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> i
         scene = {"seed": req.seed, "object_name": resolve_object(req.object_name, library) if req.object_name else ""}
     out = _Printer(json_lines=json_lines)
     if req.command in ("pick", "auto"):
-        return _picks(client, req, scene, out)
+        return _picks(client, req, scene, out, presence)
     return _one_step(client, req, scene, out)
 
 
-def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
+def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer",
+           presence: ArmPresence) -> int:
     base = new_request_id()
     command = "auto" if req.resets else "pick"
     extra = {**scene, "count": req.count} if command == "auto" else {}
@@ -173,13 +195,31 @@ def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], o
     ids = [base] if command == "pick" else [f"{base}-{i}" for i in range(1, req.count + 1)]
     all_ok = True
     for rid in ids:
-        result = client.results.wait(lambda r, rid=rid: r.request_id in (rid, base), req.timeout_s,
-                                     f"PickResult for {rid} from arm {req.arm!r}")
+        result = _await_result(client, presence, (rid, base), timeout_s=req.timeout_s)
         out.result(result)
         all_ok &= result.success
         if result.request_id == base != rid or result.status in ("stopped", "error"):
             return EXIT_FAILED  # the arm ends the run: no further results come
     return EXIT_OK if all_ok else EXIT_FAILED
+
+
+def _await_result(client: WorkcellClient, presence: ArmPresence, ids: tuple[str, ...], *,
+                  timeout_s: float) -> PickResult:
+    """The PickResult answering one of ``ids``; once the arm's token is back after going (a router restart, a
+    link lost) the arm is asked for them again, since a result put meanwhile never arrived."""
+    what = f"PickResult for {ids[0]} from arm {client.arm!r}"
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return client.results.wait(lambda r: r.request_id in ids, min(RESULT_RECHECK_S, timeout_s), what)
+        except NoArm:
+            raise
+        except StepTimeout:
+            if time.monotonic() >= deadline:
+                raise StepTimeout(f"no {what} within {timeout_s:.0f} s") from None
+        if presence.came_back():
+            for rid in ids:
+                client.fetch_result(rid)
 
 
 def _one_step(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
