@@ -45,6 +45,10 @@ _ACCEPTED = re.compile(r"^New transport link accepted from (?P<zid>[0-9a-f]+) .*
 _OPEN_SYN = re.compile(r"^Establishment Accept OpenSyn: \S+ => (?P<address>\S+)\. Received: .*?"
                        r"ext_auth: Some\(ZExtZBuf \{.*?slices: \[\[(?P<auth>[0-9a-f, ]*)\]\]")
 _LOGIN_FAILED = re.compile(r"UsrPwd extension - Recv OpenSyn\. (?P<reason>Invalid (?:user|password))\.")
+# A refused TLS handshake (a client certificate of another CA...): Zenoh's warning, with a hint meant for
+# another error of the same call and without the client's address.
+_TLS_REFUSED = re.compile(r"^(?P<error>.+?)\. Hint: increase the system open file limit\.$")
+TLS_TARGET = "zenoh_link_tls::unicast"
 _IDENTITY = re.compile(r"(CertCommonName|Username)\(([^)]*)\)")
 # Zenoh's words for the message kinds -> the names deploy/acl.json5 uses for them.
 ACTIONS = {"Put": "put", "Delete": "delete", "Query": "query", "Reply": "reply",
@@ -138,6 +142,9 @@ class AccessAudit:
             self._on_acl(thread, message)
         elif target == ACCEPT_TARGET:
             self._on_accept(thread, message)
+        elif target == TLS_TARGET and (refused := _TLS_REFUSED.match(message)):
+            return self._failed(("tls", refused["error"]), "failed TLS login: %s (Zenoh names no address for it)",
+                                refused["error"])
         if LEVELS[level] >= self._floor:
             self._passthrough.log(LEVELS[level], "%s: %s", target, message)
 
@@ -186,12 +193,15 @@ class AccessAudit:
             self._logins[open_syn["address"]] = (thread, login_user(open_syn["auth"]))
         elif failed := _LOGIN_FAILED.search(message):
             address, user = self._failed_login(thread)
-            self.failed_logins += 1
             reason = failed["reason"].lower()
-            _, count, due = self._throttle.hit(("login", user, address.rsplit(":", 1)[0], reason))
-            if due:
-                self._log.warning("failed login: user %r from %s: %s (%d so far)", user or "?", address, reason,
-                                  count)
+            self._failed(("login", user, address.rsplit(":", 1)[0], reason), "failed login: user %r from %s: %s",
+                         user or "?", address, reason)
+
+    def _failed(self, kind: tuple, message: str, *args: object) -> None:
+        self.failed_logins += 1
+        _, count, due = self._throttle.hit(kind)
+        if due:
+            self._log.warning(message + " (%d so far)", *args, count)
 
     def _failed_login(self, thread: str) -> tuple[str, str | None]:
         """The login a refusal is about: Zenoh's refusal names neither user nor link, so it is the login under

@@ -110,11 +110,17 @@ def test_no_one_deletes(secured) -> None:
     assert all(p in (b"real", b"last") for p in seen)
 
 
-def test_a_certificate_from_another_ca_is_refused(secured, tmp_path) -> None:
+def test_a_certificate_from_another_ca_is_refused_and_logged(secured, pki, tmp_path) -> None:
     other = make_pki(tmp_path / "other", "localhost", "127.0.0.1")
     endpoint = secured["endpoint"]
     with pytest.raises(Exception, match="[Cc]onnect|session"):
         open_session(ZenohSettings(mode="client", connect=(endpoint,), config_file=str(other / "camera.json5")))
+    # trusting the cell's CA, so that it is the router that refuses the certificate
+    forged = tmp_path / "forged.json5"
+    forged.write_text((other / "camera.json5").read_text().replace(str(other / "ca.pem"), str(pki / "ca.pem")))
+    with pytest.raises(Exception, match="[Cc]onnect|session"):
+        open_session(ZenohSettings(mode="client", connect=(endpoint,), config_file=str(forged)))
+    secured["router"].log.wait_for(r"WARNING .*failed TLS login: invalid peer certificate")
 
 
 def test_the_router_logs_a_denied_put_once_with_who_where_and_what(secured) -> None:

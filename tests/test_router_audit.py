@@ -87,3 +87,12 @@ def test_identities_and_an_unmatched_client() -> None:
         line(" WARN", "acc-0 ThreadId(05)", "zenoh_link_tls::unicast", "received fatal alert: DecryptError."))
     assert records[0].startswith(f"zid {ZID} at tls/127.0.0.1:57560 matches no subject")
     assert records[1] == "zenoh_link_tls::unicast: received fatal alert: DecryptError."
+
+
+def test_a_refused_client_certificate() -> None:
+    refused = line(" WARN", "acc-0 ThreadId(05)", "zenoh_link_tls::unicast",
+                   "invalid peer certificate: BadSignature. Hint: increase the system open file limit.")
+    audit, records = audit_of(refused, refused)
+    assert audit.failed_logins == 2
+    assert records == ["failed TLS login: invalid peer certificate: BadSignature (Zenoh names no address for it) "
+                       "(1 so far)"]
