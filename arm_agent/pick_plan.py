@@ -13,11 +13,9 @@ Segments, in order (each at rest at both ends):
     retreat   up to the pre-grasp pose
     observe   back to the observe pose
 
-Grasp height: a bit below the grasp point (which lies on the object's top
-surface, where the depth was read), at most ``grasp_depth_m`` below it and
-not below the object's middle height, and never lower than
-``min_tcp_height_m`` above the table (the finger tips reach 11 mm below the
-TCP). IK failures raise ``GraspRefused("ik", ...)``; joint-limit breaches
+Grasp height: :func:`shared.grasp_height.tcp_height` (a bit below the grasp
+point, which lies on the object's top surface, where the depth was read; the
+refined method checks what the fingers close on at that height). IK failures raise ``GraspRefused("ik", ...)``; joint-limit breaches
 ``GraspRefused("limits", ...)``. No sim stepping here.
 """
 
@@ -34,6 +32,7 @@ from arm_agent.limits import GRIPPER_WIDTH_MAX_M
 from arm_agent.planner import LimitError, Plan, PlanBuilder, PlanError, Planner
 from arm_agent.safety import GraspRefused
 from shared.errors import ConfigError
+from shared.grasp_height import GRASP_DEPTH_M, MIN_TCP_HEIGHT_M, tcp_height
 
 
 _OPEN_TOL_M = 1e-3  # a gripper this close to the open width is open: no "open" segment
@@ -42,8 +41,8 @@ _OPEN_TOL_M = 1e-3  # a gripper this close to the open width is open: no "open" 
 @dataclass(frozen=True, kw_only=True)
 class PickConfig:
     pregrasp_height_m: float = 0.12
-    grasp_depth_m: float = 0.035
-    min_tcp_height_m: float = 0.014
+    grasp_depth_m: float = GRASP_DEPTH_M
+    min_tcp_height_m: float = MIN_TCP_HEIGHT_M
     lift_height_m: float = 0.15
     place_clearance_m: float = 0.01
     hold_s: float = 2.0
@@ -74,8 +73,8 @@ class PickPlan:
 
 def grasp_height(p_z: float, *, table_z_m: float, config: PickConfig) -> float:
     """TCP height (world m) for a grasp point on a surface at ``p_z``."""
-    middle = (p_z + table_z_m) / 2.0
-    return max(p_z - config.grasp_depth_m, middle, table_z_m + config.min_tcp_height_m)
+    return table_z_m + tcp_height(p_z - table_z_m, grasp_depth_m=config.grasp_depth_m,
+                                  min_tcp_height_m=config.min_tcp_height_m)
 
 
 def plan_pick(target: GraspPoint, *, ik: IkSolver, planner: Planner, q_now: np.ndarray, width_now: float,

@@ -14,9 +14,12 @@ Each refinement is a switch (:data:`shared.messages.REFINEMENTS`):
   centres, which the grids quantise; kept when the surface has no axis.
 - ``centre_across``: the point moved to the middle of the top surface
   across the axis, where the fingers close symmetrically.
-- ``gripper_width``: the fingers close across the axis; when the part is
-  wider there than the hand opens, the other direction is taken if the part
-  fits that way, else there is no grasp, with the widths in the reason.
+- ``gripper_width``: the fingers close across the axis on what lies nearer
+  than their tips there (:mod:`~reasoner_agent.method.fingers`: a bowl's
+  rim wall, not the whole ring); when that is wider than the hand opens,
+  the other direction is taken if the part fits that way, else there is no
+  grasp, with the widths in the reason. The grasp's depth is the top of
+  what the fingers close on, the height the arm's pick rule starts from.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import numpy as np
 
 from reasoner_agent.method import depth as depth_refinement
 from reasoner_agent.method.config import MethodConfig
+from reasoner_agent.method.fingers import closure
 from reasoner_agent.method.surface import Surface, SurfaceSettings, run_along, surface_at, top_axis
 from shared.projection import wrap_half_turn
 
@@ -91,23 +95,18 @@ def _depth_near(depth: np.ndarray, at, surface: Surface) -> float:
     return surface.depth_m if z is None else z
 
 
-def width_across(surface: Surface, at, angle_rad: float) -> float:
-    """Metres between the fingers' first contacts when they close across ``angle_rad`` at ``at``."""
-    lo, hi = run_along(surface.reach, surface.origin, at, angle_rad + math.pi / 2)
-    return (hi - lo + 1.0) / surface.px_per_m
-
-
 def _closable(placed: Placed, surface: Surface, *, max_width_m: float) -> Placed:
-    """``placed`` when the hand closes across its axis; turned 90° when it closes that way; else refused."""
-    across = width_across(surface, placed.pixel, placed.angle_rad)
-    if across <= max_width_m:
-        return Placed(**{**placed.__dict__, "width_m": across})
+    """``placed`` when the hand closes across its axis; turned 90° when it closes that way; else refused.
+    The grasp's depth becomes the top of what the fingers close on (:mod:`~reasoner_agent.method.fingers`)."""
+    across = closure(surface, placed.pixel, placed.angle_rad)
+    if across.width_m <= max_width_m:
+        return Placed(**{**placed.__dict__, "width_m": across.width_m, "depth_m": across.top_m})
     turned = wrap_half_turn(placed.angle_rad + math.pi / 2)
-    along = width_across(surface, placed.pixel, turned)
-    if along <= max_width_m:
-        return Placed(**{**placed.__dict__, "angle_rad": turned, "width_m": along,
-                         "note": f"turned 90°: the part is {across * 1000:.0f} mm across the picks' axis"})
-    return Placed(**{**placed.__dict__, "width_m": min(across, along),
-                     "error": (f"no grasp the hand can close: the part is {across * 1000:.0f} mm wide one way and "
-                               f"{along * 1000:.0f} mm the other at the grasp point; the hand closes on at most "
-                               f"{max_width_m * 1000:.0f} mm")})
+    along = closure(surface, placed.pixel, turned)
+    if along.width_m <= max_width_m:
+        return Placed(**{**placed.__dict__, "angle_rad": turned, "width_m": along.width_m, "depth_m": along.top_m,
+                         "note": f"turned 90°: the part is {across.width_m * 1000:.0f} mm across the picks' axis"})
+    return Placed(**{**placed.__dict__, "width_m": min(across.width_m, along.width_m),
+                     "error": (f"no grasp the hand can close: the part is {across.width_m * 1000:.0f} mm wide one way "
+                               f"and {along.width_m * 1000:.0f} mm the other at the grasp point; the hand closes on at "
+                               f"most {max_width_m * 1000:.0f} mm")})

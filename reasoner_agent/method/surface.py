@@ -9,10 +9,9 @@ finds, in a window a few gripper widths across:
 - the *part mask*: pixels at least ``min_height_m`` nearer than the table;
 - the *top surface*: the part pixels within ``band_m`` of the depth at the
   grasp point, connected to it (a mug's rim 8 mm above its handle, a
-  kettle's lid below its arched handle are not the handle's surface);
-- the *reach mask*: the part pixels no deeper than the point plus the
-  fingers' reach, what lies between the fingers when they close there (a
-  kettle's body 50 mm under its handle does not).
+  kettle's lid below its arched handle are not the handle's surface).
+
+What lies between the fingers is :mod:`~reasoner_agent.method.fingers`'.
 
 Axes are in the image (x right, y down), pixels (u, v) with centres at
 integer coordinates; depths in metres, 0/NaN holes ignored.
@@ -41,7 +40,6 @@ class SurfaceSettings:
     axis_radius_m: float = 0.04  # the top surface within this of the point gives the axis
     min_height_m: float = 0.004  # a pixel this much nearer than the table is on a part
     band_m: float = 0.006  # the top surface: depths within this of the point's
-    reach_m: float = 0.03  # how far below the point the fingers close
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,7 +50,6 @@ class Surface:
     depth: np.ndarray  # the window of the depth map
     part: np.ndarray  # bool: on a part
     top: np.ndarray  # bool: the top surface connected to the point
-    reach: np.ndarray  # bool: between the fingers when they close at the point
     point: tuple[float, float]  # the point the masks are about (on the part)
     moved: bool  # the pixel asked about showed no part: ``point`` is the nearest part pixel
     depth_m: float  # its depth
@@ -105,10 +102,9 @@ def surface_at(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSe
     z = float(win[iv, iu])
     with np.errstate(invalid="ignore"):
         band = part & (np.abs(win - z) <= settings.band_m)
-        reach = part & (win <= z + settings.reach_m)
     _, labels = cv2.connectedComponents(band.astype(np.uint8), connectivity=8)
     top = labels == labels[iv, iu]
-    return Surface(origin=(u0, v0), depth=win, part=part, top=top, reach=reach, point=(float(u0 + iu), float(v0 + iv)),
+    return Surface(origin=(u0, v0), depth=win, part=part, top=top, point=(float(u0 + iu), float(v0 + iv)),
                    moved=moved, depth_m=z, table_m=table, px_per_m=focal_px / z)
 
 

@@ -1,0 +1,73 @@
+"""What the fingers close on, read from the depth map (refined method's
+``gripper_width`` rule).
+
+The hand comes down over the grasp point, fingers open, to the height the
+cell's pick rule gives for the top of the part (:mod:`shared.grasp_height`),
+and closes across the grasp axis. What it closes on is the surface nearer
+than its fingertips along the closing line, in one piece with the grasp
+point (holes up to RUN_GAP_PX bridged): not the whole object. A bowl's
+floor lies below the fingertips of a grasp on its rim, so the rim is a
+wall of a few centimetres; a plate's floor is above them, so the whole
+plate is between the fingers (and the inner finger would land on it).
+
+The top of that piece is where the arm reckons the grasp height from, so
+it is the grasp's depth: a point on the inner slope of a rim would send the
+fingertips onto the floor. Depths stand in for heights: the camera looks
+down on the table.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from reasoner_agent.method.surface import Surface, run_along
+from shared.grasp_height import fingertip_height
+
+_MAX_PASSES = 4  # a higher top lifts the fingertips, which can shorten the piece: a few passes settle it
+
+
+@dataclass(frozen=True, kw_only=True)
+class Closure:
+    """The piece the fingers close on: ``width_m`` between the first contacts,
+    ``top_m`` its nearest depth (the grasp's depth), ``tips_m`` the depth the
+    fingertips reach."""
+
+    width_m: float
+    top_m: float
+    tips_m: float
+
+
+def closure(surface: Surface, at, angle_rad: float) -> Closure:
+    """What the fingers close on when they close across ``angle_rad`` (the grasp axis) at ``at``."""
+    direction = angle_rad + math.pi / 2
+    z_at = _depth_on_line(surface, at, direction, 0.0, 0.0) or surface.depth_m
+    top = z_at
+    for _ in range(_MAX_PASSES):
+        tips = max(_tips_depth(surface, top), z_at)  # the point itself is always closed on
+        with np.errstate(invalid="ignore"):
+            lo, hi = run_along(surface.part & (surface.depth <= tips), surface.origin, at, direction)
+        new_top = min(top, _depth_on_line(surface, at, direction, lo, hi) or top)
+        if new_top == top:
+            break
+        top = new_top
+    return Closure(width_m=(hi - lo + 1.0) / surface.px_per_m, top_m=top, tips_m=tips)
+
+
+def _tips_depth(surface: Surface, top_m: float) -> float:
+    """The fingertips' depth for a grasp on a surface at depth ``top_m``."""
+    return surface.table_m - fingertip_height(surface.table_m - top_m)
+
+
+def _depth_on_line(surface: Surface, at, direction_rad: float, lo: float, hi: float) -> float | None:
+    """The nearest part depth on the closing line from ``lo`` to ``hi`` pixels about ``at``; None on no part."""
+    t = np.arange(math.floor(lo), math.ceil(hi) + 1, dtype=np.float64)
+    u = np.rint(at[0] + t * math.cos(direction_rad)).astype(np.int64) - surface.origin[0]
+    v = np.rint(at[1] + t * math.sin(direction_rad)).astype(np.int64) - surface.origin[1]
+    h, w = surface.part.shape
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    on = surface.part[v[inside], u[inside]]
+    values = surface.depth[v[inside], u[inside]][on]
+    return float(values.min()) if values.size else None
