@@ -13,7 +13,7 @@ Segments, in order (each at rest at both ends):
     retreat   up to the pre-grasp pose
     observe   back to the observe pose
 
-Grasp height: :func:`shared.grasp_height.tcp_height` (a bit below the grasp
+Grasp height: :func:`shared.hand.tcp_height` (a bit below the grasp
 point, which lies on the object's top surface, where the depth was read; the
 refined method checks what the fingers close on at that height). IK failures raise ``GraspRefused("ik", ...)``; joint-limit breaches
 ``GraspRefused("limits", ...)``. No sim stepping here.
@@ -32,7 +32,7 @@ from arm_agent.limits import GRIPPER_WIDTH_MAX_M
 from arm_agent.planner import LimitError, Plan, PlanBuilder, PlanError, Planner
 from arm_agent.safety import GraspRefused
 from shared.errors import ConfigError
-from shared.grasp_height import GRASP_DEPTH_M, MIN_TCP_HEIGHT_M, tcp_height
+from shared.hand import GRASP_DEPTH_M, MIN_TCP_HEIGHT_M, tcp_height
 
 
 _OPEN_TOL_M = 1e-3  # a gripper this close to the open width is open: no "open" segment

@@ -111,6 +111,38 @@ def test_gripper_width_counts_only_what_lies_between_the_fingers():
     assert ok.error == "" and ok.width_m == pytest.approx(0.018, abs=0.004)
 
 
+def dish(depth: np.ndarray, *, centre, radius_m: float, rim_m: float, floor_m: float, slope_m: float) -> None:
+    """A bowl or plate: a rim ``rim_m`` high round its edge (8 mm wide), an
+    inner slope ``slope_m`` wide down to a floor ``floor_m`` above the table."""
+    vv, uu = np.mgrid[:depth.shape[0], :depth.shape[1]]
+    r = np.hypot(uu - centre[0], vv - centre[1]) / PX_PER_M
+    inner = radius_m - 0.008
+    height = np.where(r >= inner, rim_m, floor_m + (rim_m - floor_m) * np.clip((r - (inner - slope_m)) / slope_m, 0, 1))
+    depth[r <= radius_m] = (TABLE_M - height)[r <= radius_m]
+
+
+def test_gripper_width_takes_a_bowl_by_its_rim_wall_not_the_whole_ring():
+    # A bowl 110 mm across, rim 50 mm high, floor 6 mm: the picks' point on the
+    # inner slope (32 mm high), axis along the rim, fingers closing radially.
+    depth = table()
+    dish(depth, centre=(320, 240), radius_m=0.055, rim_m=0.05, floor_m=0.006, slope_m=0.017)
+    at = (320 + 0.040 * PX_PER_M, 240.0)
+    rim = placed(depth, at, 90.0, {"depth_on_part", "gripper_width"})
+    # The floor lies below the fingertips of a grasp on the rim: only the wall is between the fingers.
+    assert rim.error == "" and "turned" not in rim.note and axis_gap_deg(rim.angle_rad, 90) < 1e-6
+    assert 0.012 < rim.width_m < 0.04
+    assert rim.depth_m == pytest.approx(TABLE_M - 0.05, abs=0.002)  # the rim's top: the arm's height starts there
+
+
+def test_gripper_width_refuses_a_plate_whose_floor_is_above_the_fingertips():
+    # A plate 140 mm across, rim 19 mm high, floor 7 mm: the fingertips would
+    # go down to 3 mm, so the whole plate is between them, both ways.
+    depth = table()
+    dish(depth, centre=(320, 240), radius_m=0.07, rim_m=0.019, floor_m=0.007, slope_m=0.03)
+    refused = placed(depth, (320 + 0.066 * PX_PER_M, 240.0), 90.0, {"depth_on_part", "gripper_width"})
+    assert "no grasp the hand can close" in refused.error
+
+
 TILT_DEG = 35.0
 
 
