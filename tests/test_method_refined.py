@@ -12,7 +12,9 @@ import pytest
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.geometry import aggregate, as_polygon
 from reasoner_agent.method.pipeline import predict_grasp
+from reasoner_agent.method.fingers import closure
 from reasoner_agent.method.refined import place
+from reasoner_agent.method.surface import SurfaceSettings, surface_at
 from reasoner_agent.oracles.fakes.scripted import ScriptedOracle
 from shared.messages import REFINEMENTS, GraspOptions, Intrinsics
 
@@ -134,13 +136,18 @@ def test_gripper_width_takes_a_bowl_by_its_rim_wall_not_the_whole_ring():
     assert rim.depth_m == pytest.approx(TABLE_M - 0.05, abs=0.002)  # the rim's top: the arm's height starts there
 
 
-def test_gripper_width_refuses_a_plate_whose_floor_is_above_the_fingertips():
+def test_gripper_width_counts_a_plate_whole_when_its_floor_is_above_the_fingertips():
     # A plate 140 mm across, rim 19 mm high, floor 7 mm: the fingertips would
-    # go down to 3 mm, so the whole plate is between them, both ways.
+    # go down to 3 mm, so the whole plate is between them across the rim.
     depth = table()
     dish(depth, centre=(320, 240), radius_m=0.07, rim_m=0.019, floor_m=0.007, slope_m=0.03)
-    refused = placed(depth, (320 + 0.066 * PX_PER_M, 240.0), 90.0, {"depth_on_part", "gripper_width"})
-    assert "no grasp the hand can close" in refused.error
+    surface = surface_at(depth, (320 + 0.066 * PX_PER_M, 240.0), focal_px=K.fx, settings=SurfaceSettings())
+    across = closure(surface, surface.point, math.radians(90.0))
+    assert across.width_m > 0.1 and across.tips_m > TABLE_M - 0.007
+    bowl = table()
+    dish(bowl, centre=(320, 240), radius_m=0.07, rim_m=0.05, floor_m=0.007, slope_m=0.03)
+    surface = surface_at(bowl, (320 + 0.066 * PX_PER_M, 240.0), focal_px=K.fx, settings=SurfaceSettings())
+    assert closure(surface, surface.point, math.radians(90.0)).width_m < 0.04  # as deep as a bowl: the wall only
 
 
 TILT_DEG = 35.0
