@@ -5,22 +5,23 @@ per role and the default-deny access control of deploy/acl.json5, signed motion.
 
 Zenoh moves payloads of 3 KiB and more through shared memory by default, which namespaces on one machine
 share: the configs made by deploy/make-certs.sh turn it off, so every byte crosses the links. The camera
-sends JPEG + 16-bit PNG depth, as between machines (2 MB raw frames with congestion control DROP were
-mostly dropped over TLS here). Skipped where network namespaces cannot be made (not root, no ``ip``).
+sends raw frames (2.15 MB, congestion control DROP) through the router over TLS: the sessions' transmit queue
+(shared.session.CELL_TX) holds enough of a frame for it to arrive. The router's log must hold no denial: every
+role's rights are exactly what its job needs. Skipped where network namespaces cannot be made (not root, no ``ip``).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from tests.helpers.processes import REPO, agent_env, stop_process
+from tests.helpers.netns import Hosts, netns_unavailable, sh
+from tests.helpers.processes import REPO
 from tests.helpers.secured import make_pki
 
 TAG = f"og{os.getpid() % 100000}"
@@ -28,22 +29,9 @@ HOSTS = {"robot": 1, "gpu": 2, "op": 3}  # subnet 10.77.N.0/24: the router is .1
 PORT = 7447
 
 
-def sh(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(args, capture_output=True, text=True, timeout=30)
-
-
-def _netns_available() -> str:
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        return "needs root and iproute2"
-    probe = f"{TAG}probe"
-    made = sh("ip", "netns", "add", probe)
-    sh("ip", "netns", "del", probe)
-    return "" if made.returncode == 0 else f"cannot make a network namespace: {made.stderr.strip()}"
-
-
 @pytest.fixture(scope="module")
 def hosts():
-    why = _netns_available()
+    why = netns_unavailable(TAG)
     if why:
         pytest.skip(why)
     router = f"{TAG}-router"
@@ -66,32 +54,6 @@ def hosts():
             sh("ip", "netns", "del", ns)
 
 
-class Hosts:
-    """Processes started in the namespaces, stopped on exit."""
-
-    def __init__(self, ns: dict[str, str], logs: Path) -> None:
-        self.ns, self.logs, self.procs = ns, logs, []
-
-    def start(self, host: str, name: str, *argv: str) -> subprocess.Popen:
-        log = open(self.logs / f"{name}.log", "w")
-        proc = subprocess.Popen(["ip", "netns", "exec", self.ns[host], sys.executable, "-m", "shared.cli", *argv],
-                                cwd=REPO, env=agent_env(), stdout=log, stderr=subprocess.STDOUT)
-        self.procs.append((name, proc))
-        return proc
-
-    def run(self, host: str, *argv: str, timeout: float = 240) -> subprocess.CompletedProcess:
-        return subprocess.run(["ip", "netns", "exec", self.ns[host], *argv], cwd=REPO, env=agent_env(),
-                              capture_output=True, text=True, timeout=timeout)
-
-    def check(self) -> None:
-        for name, proc in self.procs:
-            assert proc.poll() is None, f"{name} exited: {(self.logs / f'{name}.log').read_text()[-2000:]}"
-
-    def stop(self) -> None:
-        for _name, proc in reversed(self.procs):
-            stop_process(proc, timeout_s=10)
-
-
 def test_a_secured_pick_across_hosts(hosts, tmp_path) -> None:
     pki = make_pki(tmp_path / "pki", *(f"10.77.{n}.1" for n in HOSTS.values()))
     keys = tmp_path / "keys"
@@ -107,7 +69,7 @@ def test_a_secured_pick_across_hosts(hosts, tmp_path) -> None:
         cell.start("robot", "arm", "arm", *via("arm", "robot"), "--realtime", "0",
                    "--command-key", str(keys / "operator.pub"), "--grasp-key", str(keys / "reasoner.pub"))
         cell.start("robot", "camera", "camera", *via("camera", "robot"), "--source", "mujoco", "--world", "cell",
-                   "--camera", "overhead", "--rate", "5", "--rgb-encoding", "jpeg", "--depth-encoding", "png_depth_u16_mm")
+                   "--camera", "overhead", "--rate", "5")
         cell.start("gpu", "reasoner", "reasoner", *via("reasoner", "gpu"), "--oracle", "geometric",
                    "--signing-key", str(keys / "reasoner.key"))
         def command(*args: str) -> subprocess.CompletedProcess:
@@ -127,5 +89,7 @@ def test_a_secured_pick_across_hosts(hosts, tmp_path) -> None:
                        "get", "-s", "oracle/grasp/**", "--decoder", "msgpack", timeout=60)
         assert got.returncode == 0, got.stderr
         assert '"schema": "oracle.Grasp"' in got.stdout and "overhead" in got.stdout, got.stdout[-2000:]
+        router_log = (tmp_path / "router.log").read_text()
+        assert "denied" not in router_log, router_log
     finally:
         cell.stop()

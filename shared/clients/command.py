@@ -21,6 +21,7 @@ import dataclasses
 import json
 import sys
 import threading
+import time
 import uuid
 from dataclasses import dataclass
 from typing import Any
@@ -48,6 +49,7 @@ exit status: 0 done (every pick succeeded), 1 a pick did not succeed (failed, re
 or home/reset did not finish, 2 bad input, 3 no arm (or router) answered within the timeouts."""
 
 COMMANDS = tuple(kind.value for kind in CommandKind)
+RESULT_RECHECK_S = 1.0  # how soon a result lost while the arm's token was gone is asked for again
 
 
 class NoArm(StepTimeout):
@@ -96,17 +98,25 @@ class CommandRequest:
 
 
 class ArmPresence:
-    """Whether the arm's liveliness token is on the bus, from a liveliness subscriber with history."""
+    """Whether the arm's liveliness token is on the bus, from a liveliness subscriber with history. A token
+    that goes and comes back within ``grace_s`` (a router restart, a link lost and back: every token of the
+    bus goes with the session) is the arm still there."""
 
-    def __init__(self, rt: AgentRuntime, arm: str) -> None:
-        self.arm, self.key = arm, rt.keys.alive("arm", arm)
-        self._present = False
+    def __init__(self, rt: AgentRuntime, arm: str, *, grace_s: float) -> None:
+        self.arm, self.key, self.grace_s = arm, rt.keys.alive("arm", arm), grace_s
+        self._session = rt.session
+        self._present = self._seen = self._back = False
+        self._gone_s = 0.0  # monotonic time the token went
         self._cond = threading.Condition()
         rt.declare(rt.session.liveliness().declare_subscriber(self.key, self._on_token, history=True))
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         with self._cond:
-            self._present = sample.kind == zenoh.SampleKind.PUT
+            present = sample.kind == zenoh.SampleKind.PUT
+            self._back |= present and self._seen and not self._present
+            self._present = present
+            self._seen |= present
+            self._gone_s = time.monotonic()
             self._cond.notify_all()
 
     def wait(self, timeout_s: float) -> None:
@@ -116,11 +126,29 @@ class ArmPresence:
                 raise NoArm(f"no arm {self.arm!r} on the bus within {timeout_s:g} s (no liveliness token on "
                             f"{self.key}); start one with: oracle-grasp arm --arm {self.arm}")
 
-    def check(self) -> None:
-        """Raise NoArm if the arm left the bus (a watchdog while waiting for its answer)."""
+    def came_back(self) -> bool:
+        """True once after the token came back (a result put meanwhile may have been lost)."""
         with self._cond:
-            if not self._present:
-                raise NoArm(f"arm {self.arm!r} left the bus before answering")
+            back, self._back = self._back, False
+            return back
+
+    def check(self) -> None:
+        """Raise NoArm if the arm left the bus and did not come back within the grace (a watchdog while
+        waiting for its answer). While this session has lost its router the arm's absence says nothing:
+        the grace starts again once it is back."""
+        connected = self._connected()
+        with self._cond:
+            if self._present:
+                return
+            if not connected:
+                self._gone_s = time.monotonic()
+            elif time.monotonic() - self._gone_s > self.grace_s:
+                raise NoArm(f"arm {self.arm!r} left the bus before answering and was not back within "
+                            f"{self.grace_s:g} s (--arm-timeout)")
+
+    def _connected(self) -> bool:
+        info = self._session.info
+        return bool(list(info.routers_zid()) or list(info.peers_zid()))
 
 
 def new_request_id() -> str:
@@ -129,7 +157,7 @@ def new_request_id() -> str:
 
 def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> int:
     """Send the command, wait for its answer if asked, print it; the exit status."""
-    presence = ArmPresence(rt, req.arm)
+    presence = ArmPresence(rt, req.arm, grace_s=req.arm_timeout_s)
     presence.wait(req.arm_timeout_s)
 
     def watchdog() -> None:
@@ -150,11 +178,12 @@ def run(rt: AgentRuntime, req: CommandRequest, *, json_lines: bool = False) -> i
         scene = {"seed": req.seed, "object_name": resolve_object(req.object_name, library) if req.object_name else ""}
     out = _Printer(json_lines=json_lines)
     if req.command in ("pick", "auto"):
-        return _picks(client, req, scene, out)
+        return _picks(client, req, scene, out, presence)
     return _one_step(client, req, scene, out)
 
 
-def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
+def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer",
+           presence: ArmPresence) -> int:
     base = new_request_id()
     command = "auto" if req.resets else "pick"
     extra = {**scene, "count": req.count} if command == "auto" else {}
@@ -166,13 +195,31 @@ def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], o
     ids = [base] if command == "pick" else [f"{base}-{i}" for i in range(1, req.count + 1)]
     all_ok = True
     for rid in ids:
-        result = client.results.wait(lambda r, rid=rid: r.request_id in (rid, base), req.timeout_s,
-                                     f"PickResult for {rid} from arm {req.arm!r}")
+        result = _await_result(client, presence, (rid, base), timeout_s=req.timeout_s)
         out.result(result)
         all_ok &= result.success
         if result.request_id == base != rid or result.status in ("stopped", "error"):
             return EXIT_FAILED  # the arm ends the run: no further results come
     return EXIT_OK if all_ok else EXIT_FAILED
+
+
+def _await_result(client: WorkcellClient, presence: ArmPresence, ids: tuple[str, ...], *,
+                  timeout_s: float) -> PickResult:
+    """The PickResult answering one of ``ids``; once the arm's token is back after going (a router restart, a
+    link lost) the arm is asked for them again, since a result put meanwhile never arrived."""
+    what = f"PickResult for {ids[0]} from arm {client.arm!r}"
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return client.results.wait(lambda r: r.request_id in ids, min(RESULT_RECHECK_S, timeout_s), what)
+        except NoArm:
+            raise
+        except StepTimeout:
+            if time.monotonic() >= deadline:
+                raise StepTimeout(f"no {what} within {timeout_s:.0f} s") from None
+        if presence.came_back():
+            for rid in ids:
+                client.fetch_result(rid)
 
 
 def _one_step(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
@@ -230,7 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=180.0, metavar="S",
                    help="seconds to wait for each answer (each pick of auto) (default: 180)")
     p.add_argument("--arm-timeout", type=float, default=10.0, metavar="S",
-                   help="seconds to wait for the router and the arm to be on the bus (default: 10)")
+                   help="seconds to wait for the router and the arm to be on the bus, and for an arm whose token went "
+                        "(a router restart) to come back (default: 10)")
     p.add_argument("--json", action="store_true", help="print each answer as one JSON object per line")
     p.add_argument("--signing-key", default="", metavar="OPERATOR.key",
                    help="sign the command with this Ed25519 key (oracle-grasp keys make operator --out DIR): an arm "
