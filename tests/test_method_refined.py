@@ -134,6 +134,9 @@ def test_gripper_width_takes_a_bowl_by_its_rim_wall_not_the_whole_ring():
     assert rim.error == "" and "turned" not in rim.note and axis_gap_deg(rim.angle_rad, 90) < 1e-6
     assert 0.012 < rim.width_m < 0.04
     assert rim.depth_m == pytest.approx(TABLE_M - 0.05, abs=0.002)  # the rim's top: the arm's height starts there
+    # Lower on the slope (18 mm high, 32 mm under the rim): still above the tips of a grasp on the rim.
+    low = placed(depth, (320 + 0.0345 * PX_PER_M, 240.0), 90.0, {"depth_on_part", "gripper_width"})
+    assert low.error == "" and "turned" not in low.note and low.depth_m == pytest.approx(TABLE_M - 0.05, abs=0.002)
 
 
 def test_gripper_width_counts_a_plate_whole_when_its_floor_is_above_the_fingertips():

@@ -51,21 +51,21 @@ def closure(surface: Surface, at, angle_rad: float) -> Closure:
     z_at = _depth_on_line(surface, at, direction, 0.0, 0.0) or surface.depth_m
     top = z_at
     for _ in range(_MAX_PASSES):
-        tips = max(_tips_depth(surface, top), z_at)  # the point itself is always closed on
+        tips = max(min(_fingertips(surface, top), top + BAND_M), z_at)  # the point itself is always closed on
         with np.errstate(invalid="ignore"):
             lo, hi = run_along(surface.part & (surface.depth <= tips), surface.origin, at, direction)
         new_top = min(top, _depth_on_line(surface, at, direction, lo, hi) or top)
         # A top so high that the fingertips would stop above the point (a kettle's
         # handle arched over the lid the point is on) is not where this grasp closes.
-        if new_top == top or _tips_depth(surface, new_top) < z_at:
+        if new_top == top or _fingertips(surface, new_top) < z_at:
             break
         top = new_top
     return Closure(width_m=(hi - lo + 1.0) / surface.px_per_m, top_m=top, tips_m=tips)
 
 
-def _tips_depth(surface: Surface, top_m: float) -> float:
-    """The depth down to which the fingers close on the part, for a grasp on a surface at depth ``top_m``."""
-    return min(surface.table_m - fingertip_height(surface.table_m - top_m), top_m + BAND_M)
+def _fingertips(surface: Surface, top_m: float) -> float:
+    """The fingertips' depth for a grasp on a surface at depth ``top_m`` (the arm's rule)."""
+    return surface.table_m - fingertip_height(surface.table_m - top_m)
 
 
 def _depth_on_line(surface: Surface, at, direction_rad: float, lo: float, hi: float) -> float | None:
