@@ -19,24 +19,21 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 from pathlib import Path
 
-import cv2
-import mujoco
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("MUJOCO_GL", "egl")  # the scanned renders: MuJoCo on the CPU, no display
+
+import cv2  # noqa: E402
 
 from arm_agent.objects import scanned  # noqa: E402
-from arm_agent.scene import WorldConfig  # noqa: E402
-from arm_agent.truth import camera_frame  # noqa: E402
-from arm_agent.world import World  # noqa: E402
 from reasoner_agent.method.pipeline import predict_grasp  # noqa: E402
 from reasoner_agent.oracles.geometric.oracle import GeometricOracle  # noqa: E402
-from shared.annotations import project_annotations  # noqa: E402
 from shared.messages import GraspOptions  # noqa: E402
-from tests.helpers.photos import draw, load, missing, photos, score  # noqa: E402
+from tests.helpers.photos import draw, load, missing, photos, render_scanned, score  # noqa: E402
 
 METHODS = ("paper", "refined")
 COLOURS = {"paper": (40, 90, 255), "refined": (255, 40, 40)}
@@ -52,16 +49,6 @@ def cell(photo, result) -> str:
     axis = "" if s.axis_error_deg is None else f", axis {s.axis_error_deg:.0f}°"
     mark = "✓" if s.inside else "✗"
     return f"{s.error_px:.0f} px, {s.nrmse:.3f} ({s.label}{axis}) {mark}"
-
-
-def render_scanned(name: str, seed: int):
-    """(rgb, annotations in the image) of ``name`` on the textured table, seen by the overhead camera."""
-    world = World(WorldConfig(room="textured"), seed=seed, object_name=name)
-    frame = camera_frame(world.model, world.data, "overhead", stamp_ns=world.time_ns)
-    with mujoco.Renderer(world.model, frame.height, frame.width) as renderer:
-        renderer.update_scene(world.data, "overhead")
-        rgb = renderer.render().copy()
-    return rgb, project_annotations(world.to_sim_model("bench"), world.qpos, frame).annotations
 
 
 def scanned_table(seeds: int) -> None:

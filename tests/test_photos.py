@@ -1,15 +1,21 @@
 """The geometric oracle on real photographs that packages ship, RGB only, against our hand annotations
 (``tests/data/photos.json``): a grasp inside the region of an annotated grasp point where there is an object,
-"no object" where there is none. The figures: ``bench/bench_photos.py``."""
+"no object" where there is none; and on renders of the scanned library on a textured table. The figures:
+``bench/bench_photos.py``."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
+from arm_agent.objects import scanned
 from reasoner_agent.method.pipeline import predict_grasp
 from reasoner_agent.oracles.geometric.oracle import GeometricOracle
 from shared.messages import GraspOptions
-from tests.helpers.photos import draw, load, missing, photos, score
+from reasoner_agent.oracles.geometric.segmentation import SegmentationConfig
+from reasoner_agent.oracles.geometric.shape import analyse
+from tests.helpers.photos import draw, load, missing, photos, render_scanned, score
 
 # Where the oracle is known to miss, and why; strict: a photo that starts passing must leave this list.
 MISSES = {
@@ -60,3 +66,14 @@ def test_scoring_picks_the_nearest_point_and_folds_the_axis():
     assert s.axis_error_deg == pytest.approx(5.0) and s.nrmse == pytest.approx(5.0 / 800.0)
     far = score(stuff, (600.0, 460.0), 0.0)
     assert not far.inside and far.error_px > 100
+
+
+@pytest.mark.skipif(not scanned.names(), reason=scanned.INSTALL_HINT)
+@pytest.mark.parametrize("name", ["libero:red_coffee_mug", "libero:frying_pan"])
+def test_a_scanned_object_on_a_textured_table_is_grasped_by_its_handle_from_colour_alone(name):
+    rgb, annotations = render_scanned(name, seed=0)
+    shape = analyse(rgb, None, SegmentationConfig())
+    assert shape.source == "texture" and shape.handle is not None
+    result = predict_grasp(rgb, oracle=GeometricOracle(), options=GraspOptions(method="refined"))
+    handle = next(a for a in annotations if a.label == "handle")
+    assert result.ok and math.hypot(handle.u - result.pixel[0], handle.v - result.pixel[1]) < 15.0

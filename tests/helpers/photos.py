@@ -5,7 +5,9 @@ examples of the ``opencv-doc`` Debian package (``apt-get install
 opencv-doc``), which puts them under :data:`OPENCV_DATA`. A photo is scored
 by the distance from the grasp to the nearest annotated grasp point, in
 pixels and over the image diagonal (NRMSE for one grasp), and whether that
-distance is inside the point's region.
+distance is inside the point's region. Beside them, :func:`render_scanned`
+draws an object of the scanned library on the textured table, for the same
+oracle on renders.
 """
 
 from __future__ import annotations
@@ -16,7 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
+import mujoco
 import numpy as np
+
+from arm_agent.scene import WorldConfig
+from arm_agent.truth import camera_frame
+from arm_agent.world import World
+from shared.annotations import PixelAnnotation, project_annotations
 
 ANNOTATIONS = Path(__file__).resolve().parents[1] / "data" / "photos.json"
 OPENCV_DATA = Path("/usr/share/doc/opencv-doc/examples/data")
@@ -115,3 +123,14 @@ def draw(photo: Photo, rgb: np.ndarray) -> np.ndarray:
             cv2.line(out, (round(g.u - du), round(g.v - dv)), (round(g.u + du), round(g.v + dv)), (0, 255, 0), 1)
         cv2.putText(out, g.label, (centre[0] + 5, centre[1] - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (255, 0, 255), 1)
     return out
+
+
+def render_scanned(name: str, seed: int) -> tuple[np.ndarray, list[PixelAnnotation]]:
+    """(RGB, its annotations in the image) of the object ``name`` on the textured table (wood or cloth, lighting
+    from ``seed``), seen by the overhead camera."""
+    world = World(WorldConfig(room="textured"), seed=seed, object_name=name)
+    frame = camera_frame(world.model, world.data, "overhead", stamp_ns=world.time_ns)
+    with mujoco.Renderer(world.model, frame.height, frame.width) as renderer:
+        renderer.update_scene(world.data, "overhead")
+        rgb = renderer.render().copy()
+    return rgb, project_annotations(world.to_sim_model("photos"), world.qpos, frame).annotations
