@@ -110,11 +110,17 @@ def test_no_one_deletes(secured) -> None:
     assert all(p in (b"real", b"last") for p in seen)
 
 
-def test_a_certificate_from_another_ca_is_refused(secured, tmp_path) -> None:
+def test_a_certificate_from_another_ca_is_refused_and_logged(secured, pki, tmp_path) -> None:
     other = make_pki(tmp_path / "other", "localhost", "127.0.0.1")
     endpoint = secured["endpoint"]
     with pytest.raises(Exception, match="[Cc]onnect|session"):
         open_session(ZenohSettings(mode="client", connect=(endpoint,), config_file=str(other / "camera.json5")))
+    # trusting the cell's CA, so that it is the router that refuses the certificate
+    forged = tmp_path / "forged.json5"
+    forged.write_text((other / "camera.json5").read_text().replace(str(other / "ca.pem"), str(pki / "ca.pem")))
+    with pytest.raises(Exception, match="[Cc]onnect|session"):
+        open_session(ZenohSettings(mode="client", connect=(endpoint,), config_file=str(forged)))
+    secured["router"].log.wait_for(r"WARNING .*failed TLS login: invalid peer certificate")
 
 
 def test_the_router_logs_a_denied_put_once_with_who_where_and_what(secured) -> None:
@@ -131,3 +137,25 @@ def test_the_router_logs_a_denied_put_once_with_who_where_and_what(secured) -> N
         inbox.close()
     assert len(log.matching(f"denied put on {key}")) == 1  # 50 denials, one line (then one per 10 s)
     assert not log.matching(f"denied .* on {key} from CN=operator")
+
+
+def test_no_access_log_logs_no_denial(pki) -> None:
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    router = start_secured_router(pki, endpoint, "--no-access-log")
+    try:
+        def session(role: str):
+            return open_session(ZenohSettings(connect=(endpoint,), config_file=str(pki / f"{role}.json5")))
+
+        key = KEYS.arm_command("quiet")
+        with session("camera") as camera, session("operator") as operator, session("arm") as arm:
+            inbox = Inbox(arm, key)
+            try:
+                seen = only_allowed_arrive(inbox, lambda p: operator.put(key, p), lambda p: camera.put(key, p))
+            finally:
+                inbox.close()
+        assert b"forged" not in seen
+    finally:
+        router.terminate()  # not stop_process: its reading of stderr would race router.log's
+        router.wait(10)
+    router.log.wait_for("stopping")  # the whole log read
+    assert router.log.matching("router listening") and not router.log.matching("denied")

@@ -49,6 +49,8 @@ def test_a_declared_key_is_cached_without_logging_and_each_use_counts() -> None:
     audit, records = audit_of(ACCEPTED, *block, *uses)
     assert audit.denials == 3
     assert records == [f"denied put on {key} from CN=camera at tls/127.0.0.1:57560 (1 so far)"]
+    # a put on the undeclared key right after the block: the block names each action once, so this is one
+    assert audit_of(ACCEPTED, *block, block[2])[0].denials == 1
 
 
 def test_an_uncached_denial_and_an_egress_one() -> None:
@@ -85,3 +87,12 @@ def test_identities_and_an_unmatched_client() -> None:
         line(" WARN", "acc-0 ThreadId(05)", "zenoh_link_tls::unicast", "received fatal alert: DecryptError."))
     assert records[0].startswith(f"zid {ZID} at tls/127.0.0.1:57560 matches no subject")
     assert records[1] == "zenoh_link_tls::unicast: received fatal alert: DecryptError."
+
+
+def test_a_refused_client_certificate() -> None:
+    refused = line(" WARN", "acc-0 ThreadId(05)", "zenoh_link_tls::unicast",
+                   "invalid peer certificate: BadSignature. Hint: increase the system open file limit.")
+    audit, records = audit_of(refused, refused)
+    assert audit.failed_logins == 2
+    assert records == ["failed TLS login: invalid peer certificate: BadSignature (Zenoh names no address for it) "
+                       "(1 so far)"]
