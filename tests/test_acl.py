@@ -3,6 +3,7 @@ each role can do what its job needs and nothing else; a denied message is droppe
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -159,3 +160,21 @@ def test_no_access_log_logs_no_denial(pki) -> None:
         router.wait(10)
     router.log.wait_for("stopping")  # the whole log read
     assert router.log.matching("router listening") and not router.log.matching("denied")
+
+
+def test_an_identity_outside_the_acl_is_logged_when_it_connects(secured, pki, tmp_path) -> None:
+    """A certificate of the cell's CA whose common name no rule names: Zenoh denies all it sends without a line
+    per message; the router says so once, with its address."""
+    key, cert = tmp_path / "stranger-key.pem", tmp_path / "stranger.pem"
+    subprocess.run(["openssl", "req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes", "-keyout",
+                    str(key), "-out", str(tmp_path / "s.csr"), "-subj", "/CN=stranger"], check=True, capture_output=True)
+    (tmp_path / "s.ext").write_text("subjectAltName=DNS:stranger\nextendedKeyUsage=clientAuth\n")
+    subprocess.run(["openssl", "x509", "-req", "-in", str(tmp_path / "s.csr"), "-CA", str(pki / "ca.pem"), "-CAkey",
+                    str(pki / "ca-key.pem"), "-CAcreateserial", "-days", "1", "-out", str(cert),
+                    "-extfile", str(tmp_path / "s.ext")], check=True, capture_output=True)
+    config = tmp_path / "stranger.json5"
+    config.write_text((pki / "camera.json5").read_text().replace(str(pki / "camera-key.pem"), str(key))
+                      .replace(str(pki / "camera.pem"), str(cert)))
+    with open_session(ZenohSettings(connect=(secured["endpoint"],), config_file=str(config))) as stranger:
+        zid = str(stranger.zid())
+        secured["router"].log.wait_for(rf"zid {zid} at tls/127\.0\.0\.1:\d+ matches no subject")
