@@ -170,8 +170,9 @@ def test_an_operator_cut_off_while_the_pick_ends_gets_its_result_when_back(clean
     printed = time.monotonic()
     assert result["status"] == "succeeded", result
     assert printed - up < 10.0
+    t = result["timings_s"]
     print(f"\noperator link down {DOWN_S:g} s while the pick ended: its result printed {printed - up:.2f} s after "
-          "the link returned")
+          f"the link returned (the pick: grasp wait {t['wait_grasp']:.2f} s, motion {t['execute_wall']:.2f} s)")
 
 
 def test_the_router_killed_mid_request_comes_back_and_the_pick_succeeds(cell) -> None:
