@@ -188,7 +188,7 @@ def test_auto_prints_one_line_per_pick(hand_cell):
 
 def test_an_arm_whose_token_goes_counts_as_gone_only_past_the_grace(client_settings):
     """A router restart takes every token with it: the arm is still there if its token is back in time."""
-    from shared.clients.command import ArmPresence, NoArm
+    from shared.clients.arm_presence import ArmPresence, NoArm
     from shared.session import AgentRuntime
 
     key = Keys().alive("arm", "panda")
