@@ -3,6 +3,7 @@ each role can do what its job needs and nothing else; a denied message is droppe
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -110,11 +111,17 @@ def test_no_one_deletes(secured) -> None:
     assert all(p in (b"real", b"last") for p in seen)
 
 
-def test_a_certificate_from_another_ca_is_refused(secured, tmp_path) -> None:
+def test_a_certificate_from_another_ca_is_refused_and_logged(secured, pki, tmp_path) -> None:
     other = make_pki(tmp_path / "other", "localhost", "127.0.0.1")
     endpoint = secured["endpoint"]
     with pytest.raises(Exception, match="[Cc]onnect|session"):
         open_session(ZenohSettings(mode="client", connect=(endpoint,), config_file=str(other / "camera.json5")))
+    # trusting the cell's CA, so that it is the router that refuses the certificate
+    forged = tmp_path / "forged.json5"
+    forged.write_text((other / "camera.json5").read_text().replace(str(other / "ca.pem"), str(pki / "ca.pem")))
+    with pytest.raises(Exception, match="[Cc]onnect|session"):
+        open_session(ZenohSettings(mode="client", connect=(endpoint,), config_file=str(forged)))
+    secured["router"].log.wait_for(r"WARNING .*failed TLS login: invalid peer certificate")
 
 
 def test_the_router_logs_a_denied_put_once_with_who_where_and_what(secured) -> None:
@@ -153,3 +160,21 @@ def test_no_access_log_logs_no_denial(pki) -> None:
         router.wait(10)
     router.log.wait_for("stopping")  # the whole log read
     assert router.log.matching("router listening") and not router.log.matching("denied")
+
+
+def test_an_identity_outside_the_acl_is_logged_when_it_connects(secured, pki, tmp_path) -> None:
+    """A certificate of the cell's CA whose common name no rule names: Zenoh denies all it sends without a line
+    per message; the router says so once, with its address."""
+    key, cert = tmp_path / "stranger-key.pem", tmp_path / "stranger.pem"
+    subprocess.run(["openssl", "req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:P-256", "-nodes", "-keyout",
+                    str(key), "-out", str(tmp_path / "s.csr"), "-subj", "/CN=stranger"], check=True, capture_output=True)
+    (tmp_path / "s.ext").write_text("subjectAltName=DNS:stranger\nextendedKeyUsage=clientAuth\n")
+    subprocess.run(["openssl", "x509", "-req", "-in", str(tmp_path / "s.csr"), "-CA", str(pki / "ca.pem"), "-CAkey",
+                    str(pki / "ca-key.pem"), "-CAcreateserial", "-days", "1", "-out", str(cert),
+                    "-extfile", str(tmp_path / "s.ext")], check=True, capture_output=True)
+    config = tmp_path / "stranger.json5"
+    config.write_text((pki / "camera.json5").read_text().replace(str(pki / "camera-key.pem"), str(key))
+                      .replace(str(pki / "camera.pem"), str(cert)))
+    with open_session(ZenohSettings(connect=(secured["endpoint"],), config_file=str(config))) as stranger:
+        zid = str(stranger.zid())
+        secured["router"].log.wait_for(rf"zid {zid} at tls/127\.0\.0\.1:\d+ matches no subject")
