@@ -423,4 +423,5 @@ def test_the_arm_answers_a_recent_result_again_for_a_requester_cut_off_when_it_w
             client = WorkcellClient(rt, camera=CAMERA)  # came after the result went out
             assert client.fetch_result("lost-1") and not client.fetch_result("never-made", timeout_s=1.0)
             again = client.results.wait(lambda r: r.request_id == "lost-1", 5, "the result again")
-    assert again == put_first and again.status == "timeout"
+            waited = WorkcellClient(rt, camera=CAMERA).await_result(("lost-1",), timeout_s=10, ask_again=lambda: True)
+    assert again == put_first == waited and again.status == "timeout"

@@ -41,6 +41,21 @@ class StepTimeout(OracleGraspError):
 
 WATCH_PERIOD_S = 0.5
 ASK_AGAIN_PERIOD_S = 0.05
+RESULT_SLICE_S = 1.0  # a wait for a PickResult looks up every second whether to ask the arm for it again
+RESULT_ASK_S = 5.0  # by default it asks every five seconds (a query the arm answers only when it has the result)
+
+
+def _every(period_s: float) -> Callable[[], bool]:
+    """True at most once per ``period_s``."""
+    last = [time.monotonic()]
+
+    def due() -> bool:
+        if time.monotonic() - last[0] < period_s:
+            return False
+        last[0] = time.monotonic()
+        return True
+
+    return due
 
 
 class _Mailbox:
@@ -131,6 +146,26 @@ class WorkcellClient:
     def command(self, command: str, **fields: Any) -> ArmCommand:
         return put_command(self.rt, arm=self.arm, command=command, signer=self.signer, **fields)
 
+    def await_result(self, ids: tuple[str, ...], *, timeout_s: float,
+                     ask_again: Callable[[], bool] | None = None) -> PickResult:
+        """The PickResult answering one of ``ids``. Every ``RESULT_SLICE_S`` that ``ask_again()`` is true
+        (default: every ``RESULT_ASK_S``) the arm is asked for them again: a result put while this session was
+        cut off (a router restart, a link down past the lease) never arrives as a sample."""
+        what = f"PickResult for {ids[0]} from arm {self.arm!r}"
+        ask_again = ask_again or _every(RESULT_ASK_S)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                return self.results.wait(lambda r: r.request_id in ids, min(RESULT_SLICE_S, timeout_s), what)
+            except StepTimeout as exc:
+                if type(exc) is not StepTimeout:
+                    raise  # the watchdog's verdict (the arm is gone), not the slice's end
+                if time.monotonic() >= deadline:
+                    raise StepTimeout(f"no {what} within {timeout_s:.0f} s") from None
+            if ask_again():
+                for rid in ids:
+                    self.fetch_result(rid)
+
     def fetch_result(self, request_id: str, *, timeout_s: float = 5.0) -> bool:
         """Ask the arm for the result of ``request_id`` again (one put while this session was cut off is
         lost); a reply lands in :attr:`results` like a put. True when the arm answered."""
@@ -168,7 +203,7 @@ class WorkcellClient:
         """One pick cycle run by the arm; the result and the grasp it executed (if any)."""
         request_id = f"pick-{uuid.uuid4().hex[:8]}"
         self.command("pick", request_id=request_id, camera=self.camera, options=options)
-        result = self.results.wait(lambda r: r.request_id == request_id, timeout_s, f"PickResult for {request_id}")
+        result = self.await_result((request_id,), timeout_s=timeout_s)
         try:
             grasp = self.grasps.wait(lambda g: g.request_id == request_id, 0.5, "grasp")
         except StepTimeout:

@@ -21,14 +21,13 @@ import dataclasses
 import json
 import sys
 import threading
-import time
 import uuid
 from dataclasses import dataclass
 from typing import Any
 from pathlib import Path
 
 from shared.cli_parser import CliParser
-from shared.clients.arm_presence import ArmPresence, NoArm
+from shared.clients.arm_presence import ArmPresence
 from shared.clients.client import StepTimeout, WorkcellClient
 from shared.clients.object_names import resolve_object
 from shared.errors import ConfigError, Stopped
@@ -48,7 +47,6 @@ exit status: 0 done (every pick succeeded), 1 a pick did not succeed (failed, re
 or home/reset did not finish, 2 bad input, 3 no arm (or router) answered within the timeouts."""
 
 COMMANDS = tuple(kind.value for kind in CommandKind)
-RESULT_RECHECK_S = 1.0  # how soon a result lost while the arm's token was gone is asked for again
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -136,31 +134,13 @@ def _picks(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], o
     ids = [base] if command == "pick" else [f"{base}-{i}" for i in range(1, req.count + 1)]
     all_ok = True
     for rid in ids:
-        result = _await_result(client, presence, (rid, base), timeout_s=req.timeout_s)
+        # Asked for again once the arm's token is back after going: a result put meanwhile never arrived.
+        result = client.await_result((rid, base), timeout_s=req.timeout_s, ask_again=presence.came_back)
         out.result(result)
         all_ok &= result.success
         if result.request_id == base != rid or result.status in ("stopped", "error"):
             return EXIT_FAILED  # the arm ends the run: no further results come
     return EXIT_OK if all_ok else EXIT_FAILED
-
-
-def _await_result(client: WorkcellClient, presence: ArmPresence, ids: tuple[str, ...], *,
-                  timeout_s: float) -> PickResult:
-    """The PickResult answering one of ``ids``; once the arm's token is back after going (a router restart, a
-    link lost) the arm is asked for them again, since a result put meanwhile never arrived."""
-    what = f"PickResult for {ids[0]} from arm {client.arm!r}"
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            return client.results.wait(lambda r: r.request_id in ids, min(RESULT_RECHECK_S, timeout_s), what)
-        except NoArm:
-            raise
-        except StepTimeout:
-            if time.monotonic() >= deadline:
-                raise StepTimeout(f"no {what} within {timeout_s:.0f} s") from None
-        if presence.came_back():
-            for rid in ids:
-                client.fetch_result(rid)
 
 
 def _one_step(client: WorkcellClient, req: CommandRequest, scene: dict[str, Any], out: "_Printer") -> int:
