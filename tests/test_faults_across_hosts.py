@@ -37,23 +37,19 @@ class Cell:
 
     def __init__(self, links: LossyLinks, hosts: Hosts, config: Path) -> None:
         self.links, self.hosts, self.config = links, hosts, config
-        self.router = False  # started once
 
     def via(self, host: str) -> list[str]:
         return ["--config", str(self.config), "--mode", "client", "--connect", f"tcp/10.77.{HOSTS[host]}.1:{PORT}"]
 
     def start_router(self) -> None:
-        since = len(self.hosts.log("router")) if self.router else 0
-        self.router = True
-        self.hosts.start("router", "router", "router", "--config", str(self.config),
-                                       "--listen", f"tcp/0.0.0.0:{PORT}")
+        since = len(self.hosts.log("router")) if (self.hosts.logs / "router.log").exists() else 0  # a restart
+        self.hosts.start("router", "router", "router", "--config", str(self.config), "--listen", f"tcp/0.0.0.0:{PORT}")
         self.hosts.wait_line("router", "router ready", since=since, timeout_s=60)
 
     def command(self, *args: str) -> subprocess.Popen:
         return subprocess.Popen(["ip", "netns", "exec", self.links.ns["op"], sys.executable, "-m", "shared.cli",
                                  "command", *args, *self.via("op"), "--arm-timeout", "120", "--json"],
-                                cwd=REPO, env=agent_env(),
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                cwd=REPO, env=agent_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
     def results(self, proc: subprocess.Popen, *, timeout_s: float = 240) -> list[dict]:
         """The pick results a command printed; asserts it ended well."""
@@ -161,8 +157,10 @@ def test_an_operator_cut_off_while_the_pick_ends_gets_its_result_when_back(clean
     cell = clean_links
 
     def pull_the_cable() -> None:
+        down = time.monotonic()
         cell.links.down("op", DOWN_S)
         cell.hosts.wait_line("arm", "succeeded: lifted", since=since, timeout_s=60)
+        assert time.monotonic() - down < DOWN_S - 1.0, "the pick ended after the link was back: nothing lost"
         cell.links.wait_up("op", timeout_s=DOWN_S + 10)
 
     since = len(cell.hosts.log("arm"))
