@@ -49,6 +49,9 @@ _LOGIN_FAILED = re.compile(r"UsrPwd extension - Recv OpenSyn\. (?P<reason>Invali
 # another error of the same call and without the client's address.
 _TLS_REFUSED = re.compile(r"^(?P<error>.+?)\. Hint: increase the system open file limit\.$")
 TLS_TARGET = "zenoh_link_tls::unicast"
+# A listener that cannot open fails the router's start, which says so in one line of its own (a taken port:
+# "port N is in use"); Zenoh's warning for it, with source paths, would be a second line saying the same.
+_EXPLAINED = (("zenoh::net::runtime::orchestrator", "Unable to open listener"),)
 _IDENTITY = re.compile(r"(CertCommonName|Username)\(([^)]*)\)")
 # Zenoh's words for the message kinds -> the names deploy/acl.json5 uses for them.
 ACTIONS = {"Put": "put", "Delete": "delete", "Query": "query", "Reply": "reply",
@@ -145,7 +148,8 @@ class AccessAudit:
         elif target == TLS_TARGET and (refused := _TLS_REFUSED.match(message)):
             return self._failed(("tls", refused["error"]), "failed TLS login: %s (Zenoh names no address for it)",
                                 refused["error"])
-        if LEVELS[level] >= self._floor:
+        explained = any(target == t and message.startswith(start) for t, start in _EXPLAINED)
+        if LEVELS[level] >= self._floor and not explained:
             self._passthrough.log(LEVELS[level], "%s: %s", target, message)
 
     def _on_acl(self, thread: str, message: str) -> None:
