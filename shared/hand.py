@@ -1,7 +1,7 @@
 """The Franka hand as a top-down pick uses it: how deep the grasp goes (the
 cell's one rule, used by the arm that moves the hand there and by the
 refined method that checks, on the depth map, what the fingers will close
-on at that depth).
+on at that depth) and how wide its finger pads are.
 
 The TCP (between the finger pads) goes ``grasp_depth_m`` below the grasp
 point, which lies on the top of the part; never below the part's middle
@@ -16,6 +16,7 @@ from __future__ import annotations
 GRASP_DEPTH_M = 0.035
 MIN_TCP_HEIGHT_M = 0.014
 FINGER_TIP_BELOW_TCP_M = 0.011
+FINGER_PAD_WIDTH_M = 0.018  # along the grasp axis: the pads close on a strip this wide, not on a line
 
 
 def tcp_height(top_m: float, *, grasp_depth_m: float = GRASP_DEPTH_M,

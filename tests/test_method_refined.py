@@ -147,6 +147,8 @@ def test_gripper_width_counts_a_plate_whole_when_its_floor_is_above_the_fingerti
     surface = surface_at(depth, (320 + 0.066 * PX_PER_M, 240.0), focal_px=K.fx, settings=SurfaceSettings())
     across = closure(surface, surface.point, math.radians(90.0))
     assert across.width_m > 0.1 and across.tips_m > TABLE_M - 0.007
+    # Along the rim a chord near the edge is short, but the pads' inner edge lies over a longer one: no grasp.
+    assert "no grasp the hand can close" in placed(depth, surface.point, 90.0, {"depth_on_part", "gripper_width"}).error
     bowl = table()
     dish(bowl, centre=(320, 240), radius_m=0.07, rim_m=0.05, floor_m=0.007, slope_m=0.03)
     surface = surface_at(bowl, (320 + 0.066 * PX_PER_M, 240.0), focal_px=K.fx, settings=SurfaceSettings())
