@@ -61,9 +61,11 @@ def _filtered_box(depth: np.ndarray, box: tuple[int, int, int, int], *, radius_p
     quiet = noise_m(raw, ok) < quiet_m
     if quiet and ok.all():
         return depth
-    median = median_valid(depth, box, radius_px=radius_px, min_valid=min_valid)
+    # A quiet map keeps what it measured: only its holes need a median (a few percent of the square's pixels,
+    # where sorting every pixel's neighbours cost ~25 ms a grasp).
+    median = median_valid(depth, box, radius_px=radius_px, min_valid=min_valid, at=~ok if quiet else None)
     out = np.array(depth, dtype=np.float32, copy=True)
-    out[v0:v1, u0:u1] = np.where(ok, raw, median) if quiet else median  # a quiet map keeps what it measured
+    out[v0:v1, u0:u1] = np.where(ok, raw, median) if quiet else median
     return out
 
 
@@ -79,8 +81,10 @@ def noise_m(depth: np.ndarray, valid: np.ndarray) -> float:
     return 1.4826 * float(np.median(np.abs(second))) / math.sqrt(6.0)
 
 
-def median_valid(depth: np.ndarray, box: tuple[int, int, int, int], *, radius_px: int, min_valid: int) -> np.ndarray:
-    """The median of the valid depths about each pixel of ``box`` (u0, u1, v0, v1), 0 where too few are valid."""
+def median_valid(depth: np.ndarray, box: tuple[int, int, int, int], *, radius_px: int, min_valid: int,
+                 at: np.ndarray | None = None) -> np.ndarray:
+    """The median of the valid depths about each pixel of ``box`` (u0, u1, v0, v1), 0 where too few are valid;
+    with ``at`` (a mask of the box's shape), about those pixels only (0 elsewhere)."""
     u0, u1, v0, v1 = box
     h, w = depth.shape
     r = radius_px
@@ -90,7 +94,16 @@ def median_valid(depth: np.ndarray, box: tuple[int, int, int, int], *, radius_px
     src = depth[gv0:min(v1 + r, h), gu0:min(u1 + r, w)]
     grown[gv0 - (v0 - r):gv0 - (v0 - r) + src.shape[0], gu0 - (u0 - r):gu0 - (u0 - r) + src.shape[1]] = \
         np.where(valid_mask(src), src, np.nan)
-    windows = sliding_window_view(grown, (2 * r + 1, 2 * r + 1)).reshape(v1 - v0, u1 - u0, -1)
+    windows = sliding_window_view(grown, (2 * r + 1, 2 * r + 1))
+    if at is None:
+        return _medians(windows.reshape(v1 - v0, u1 - u0, -1), min_valid)
+    out = np.zeros((v1 - v0, u1 - u0), np.float32)
+    out[at] = _medians(windows[at].reshape(int(np.count_nonzero(at)), -1), min_valid)
+    return out
+
+
+def _medians(windows: np.ndarray, min_valid: int) -> np.ndarray:
+    """The median of each window's valid depths along its last axis (NaN = a hole), 0 where too few."""
     ordered = np.sort(windows, axis=-1)  # NaN (holes) sort last
     count = np.count_nonzero(~np.isnan(ordered), axis=-1)
     middle = np.take_along_axis(ordered, np.maximum((count - 1) // 2, 0)[..., None], axis=-1)[..., 0]
