@@ -54,7 +54,7 @@ def closure(surface: Surface, at, angle_rad: float) -> Closure:
     lines = [(at[0] + s * math.cos(angle_rad), at[1] + s * math.sin(angle_rad)) for s in (0.0, -half_pad, half_pad)]
     z_at = _depth_on_line(surface, at, direction, 0.0, 0.0) or surface.depth_m
     top = z_at
-    for _ in range(_MAX_PASSES):
+    for passes_left in reversed(range(_MAX_PASSES)):
         tips = max(min(_fingertips(surface, top), top + BAND_M), z_at)  # the point itself is always closed on
         with np.errstate(invalid="ignore"):
             near = surface.part & (surface.depth <= tips)
@@ -63,7 +63,8 @@ def closure(surface: Surface, at, angle_rad: float) -> Closure:
         new_top = min([top] + [t for p, (lo, hi) in runs if (t := _depth_on_line(surface, p, direction, lo, hi))])
         # A top so high that the fingertips would stop above the point (a kettle's
         # handle arched over the lid the point is on) is not where this grasp closes.
-        if new_top == top or _fingertips(surface, new_top) < z_at:
+        # The last pass keeps its top: width, top and tips are always of one measurement.
+        if new_top == top or _fingertips(surface, new_top) < z_at or passes_left == 0:
             break
         top = new_top
     width = max(hi - lo + 1.0 for _, (lo, hi) in runs)

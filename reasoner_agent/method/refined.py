@@ -40,7 +40,9 @@ from reasoner_agent.method import depth as depth_refinement
 from reasoner_agent.method import sensor_depth
 from reasoner_agent.method.config import MethodConfig
 from reasoner_agent.method.fingers import closure
-from reasoner_agent.method.surface import Surface, SurfaceSettings, run_along, surface_at, top_axis
+from reasoner_agent.method.surface import (
+    Surface, SurfaceSettings, run_along, surface_at, top_axis, window_half_px,
+)
 from shared.projection import wrap_half_turn
 
 
@@ -104,7 +106,7 @@ def _filtered(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSet
     z = depth_refinement.depth_at(depth, pixel, search_px=config.hole_search_px)
     if z is None:
         return depth
-    half = max(int(1.1 * focal_px * settings.window_m / z), 4) + 1  # the surface window (surface.part_mask)
+    half = window_half_px(focal_px=focal_px, z_m=z, settings=settings, margin=1.1) + 1  # z is the raw map's
     return sensor_depth.filtered(depth, pixel, half_px=half)
 
 

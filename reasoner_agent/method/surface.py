@@ -65,6 +65,12 @@ def _window(depth: np.ndarray, pixel, half: int) -> tuple[np.ndarray, tuple[int,
     return depth[v0:min(v + half + 1, h), u0:min(u + half + 1, w)], (u0, v0)
 
 
+def window_half_px(*, focal_px: float, z_m: float, settings: SurfaceSettings, margin: float = 1.0) -> int:
+    """Half the side of the square window (pixels) the masks are found in, for a surface at ``z_m``;
+    ``margin`` > 1 for a caller whose depth estimate may differ from the one the masks use."""
+    return max(int(margin * focal_px * settings.window_m / z_m), 4)
+
+
 def part_mask(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSettings):
     """(window depth, origin, part mask, table depth) around ``pixel``; None without valid depth."""
     h, w = depth.shape
@@ -73,7 +79,7 @@ def part_mask(depth: np.ndarray, pixel, *, focal_px: float, settings: SurfaceSet
     if not ok.any():
         return None
     z_guess = float(depth[v, u]) if ok[v, u] else float(np.median(depth[ok]))
-    win, origin = _window(depth, (u, v), max(int(focal_px * settings.window_m / z_guess), 4))
+    win, origin = _window(depth, (u, v), window_half_px(focal_px=focal_px, z_m=z_guess, settings=settings))
     valid = valid_mask(win)
     if valid.sum() < 16:
         return None
