@@ -11,7 +11,9 @@ import pytest
 from shared.clients.launcher import free_port
 from shared.session import ZenohSettings, open_session
 from tests.helpers.inbox import Inbox
-from tests.helpers.secured import KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router
+from tests.helpers.secured import (
+    KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router, stop_secured_router,
+)
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +33,7 @@ def secured(pki):
     finally:  # the router goes even when a session could not open
         for s in sessions.values():
             s.close()
-        router.terminate()
-        router.wait(10)
+        stop_secured_router(router)
 
 
 @pytest.mark.parametrize("key, allowed_role", [
@@ -156,8 +157,7 @@ def test_no_access_log_logs_no_denial(pki) -> None:
                 inbox.close()
         assert b"forged" not in seen
     finally:
-        router.terminate()  # not stop_process: its reading of stderr would race router.log's
-        router.wait(10)
+        stop_secured_router(router)
     router.log.wait_for("stopping")  # the whole log read
     assert router.log.matching("router listening") and not router.log.matching("denied")
 

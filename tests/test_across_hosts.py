@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers.netns import Hosts, netns_unavailable, sh
+from tests.helpers.netns import Hosts, must, netns_unavailable, sh
 from tests.helpers.processes import REPO
 from tests.helpers.secured import make_pki
 
@@ -46,8 +46,7 @@ def hosts():
                          ["ip", "-n", router, "addr", "add", f"10.77.{n}.1/24", "dev", a],
                          ["ip", "-n", ns, "addr", "add", f"10.77.{n}.2/24", "dev", b],
                          ["ip", "-n", router, "link", "set", a, "up"], ["ip", "-n", ns, "link", "set", b, "up"]):
-                done = sh(*step)
-                assert done.returncode == 0, f"{' '.join(step)}: {done.stderr}"
+                must(*step)
         yield {"router": router, **names}
     finally:
         for ns in (router, *names.values()):

@@ -15,7 +15,9 @@ from shared.errors import ConfigError
 from shared.session import ZenohSettings, build_config, open_session
 from tests.helpers.inbox import Inbox
 from tests.helpers.processes import REPO
-from tests.helpers.secured import KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router
+from tests.helpers.secured import (
+    KEYS, ROLES, make_pki, only_allowed_arrive, start_secured_router, stop_secured_router,
+)
 
 CONFIGS = sorted(p for p in (REPO / "deploy").glob("*.json5") if p.name != "acl.json5")
 
@@ -86,5 +88,4 @@ def test_usrpwd_and_access_control(pki_with_logins, tmp_path):
         assert b"forged" not in seen
         router.log.wait_for(rf"denied put on {KEYS.arm_command('panda')} from user camera at tls/127\.0\.0\.1:\d+")
     finally:
-        router.terminate()
-        router.wait(10)
+        stop_secured_router(router)

@@ -15,8 +15,7 @@ import zenoh
 
 from shared.clients.launcher import free_port
 from shared.session import CELL_TX, ZenohSettings, build_config, open_session
-from tests.helpers.processes import stop_process
-from tests.helpers.secured import KEYS, make_pki, start_secured_router
+from tests.helpers.secured import KEYS, make_pki, start_secured_router, stop_secured_router
 
 FRAME_BYTES = 640 * 480 * 3 + 640 * 480 * 4  # rgb8 + f32 depth
 FRAMES, RATE_HZ = 30, 10.0
@@ -79,5 +78,5 @@ def test_raw_frames_arrive_over_tls_with_drop_on_a_busy_machine(pki) -> None:
         for proc in spinners:
             proc.kill()
             proc.wait()
-        stop_process(router, timeout_s=10)
+        stop_secured_router(router)
     assert delivered >= 0.9 * FRAMES, f"{delivered}/{FRAMES} raw frames arrived"

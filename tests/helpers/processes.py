@@ -35,17 +35,19 @@ class RouterProcess:
         stop_process(self.proc, timeout_s=5)
 
 
-def stop_process(proc: subprocess.Popen, *, timeout_s: float) -> str:
+def stop_process(proc: subprocess.Popen, *, timeout_s: float, read_output: bool = True) -> str:
     """SIGTERM a process still running, then SIGKILL it if it is not gone within ``timeout_s``; returns what it
-    wrote to a piped stderr (read meanwhile, so a full pipe cannot keep it from exiting)."""
+    wrote to a piped stderr (read meanwhile, so a full pipe cannot keep it from exiting). ``read_output=False``
+    where a reader of the caller's own drains the pipes (two readers of one pipe would each lose lines)."""
     if proc.poll() is None:
         proc.terminate()
+    wait = proc.communicate if read_output else proc.wait
     try:
-        _, err = proc.communicate(timeout=timeout_s)
+        done = wait(timeout=timeout_s)
     except subprocess.TimeoutExpired:
         proc.kill()
-        _, err = proc.communicate()
-    return err or ""
+        done = wait()
+    return (done[1] or "") if read_output else ""
 
 
 def start_router(port: int | None = None) -> RouterProcess:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from shared.keys import Keys
 from tests.helpers.inbox import Inbox
-from tests.helpers.processes import REPO
+from tests.helpers.processes import REPO, stop_process
 
 KEYS = Keys()
 ROLES = ("camera", "reasoner", "arm", "operator", "recorder", "viewer")
@@ -63,6 +63,11 @@ def start_secured_router(pki: Path, endpoint: str, *flags: str, config: str = "r
         raise RuntimeError(f"the router did not start: {line!r} {router.stderr.read()}")
     router.log = LogLines(router.stderr)
     return router
+
+
+def stop_secured_router(router: subprocess.Popen) -> None:
+    """Stop a router of :func:`start_secured_router`; its stderr is ``router.log``'s alone to read."""
+    stop_process(router, timeout_s=10, read_output=False)
 
 
 def only_allowed_arrive(inbox: Inbox, allowed, denied) -> list[bytes]:
