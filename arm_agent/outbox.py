@@ -78,9 +78,8 @@ class ArmOutbox:
             object_name=self.workcell.object_name, lift_height_m=float(lift_height_m),
             p_world=tuple(float(v) for v in p_world), timings_s=dict(timings_s or {}),
         )
-        encoded = codec.encode(result), codec.zenoh_encoding(result)
-        self.recent_results.put(request_id, encoded)  # the same bytes, for a requester that asks again
-        self.bus.put_bytes(self.keys.arm_result(self.arm), *encoded)
+        self.recent_results.put(request_id, (codec.encode(result), codec.zenoh_encoding(result)))
+        self.bus.put(self.keys.arm_result(self.arm), result)
         return result
 
     def request(self, request: GraspRequest) -> None:
